@@ -1,0 +1,22 @@
+"""lap3: Latent Space Partitions for Path Planning (LaP3) and friends.
+
+Optimisers minimise (see :mod:`lap3.base`); :func:`maximize` and the planners speak rewards.
+"""
+
+from lap3.base import Optimizer, available_methods, make_optimizer
+from lap3.minimize import History, ObjectiveError, maximize, minimize
+from lap3.space import Space
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "History",
+    "ObjectiveError",
+    "Optimizer",
+    "Space",
+    "available_methods",
+    "make_optimizer",
+    "maximize",
+    "minimize",
+    "__version__",
+]

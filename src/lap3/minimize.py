@@ -1,0 +1,212 @@
+"""High-level loops: :func:`minimize` and :func:`maximize` on top of ask/tell.
+
+``minimize`` minimises; ``maximize`` is the same loop on the negated objective, and reports
+values in the caller's (reward) sign. This is the only place in the package that negates.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from concurrent.futures import Executor
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy.optimize import OptimizeResult
+
+from lap3.base import Optimizer, make_optimizer
+from lap3.space import FloatArray, Space, as_space
+
+Callback = Callable[[OptimizeResult], bool | None]
+
+
+class ObjectiveError(RuntimeError):
+    """The objective raised or returned something unusable; ``result`` holds what was done."""
+
+    def __init__(self, message: str, result: OptimizeResult) -> None:
+        super().__init__(message)
+        self.result = result
+
+
+@dataclass
+class History:
+    """Every evaluation of a run, in order (values in the caller's sign)."""
+
+    X: FloatArray
+    values: FloatArray
+    maximize: bool = False
+
+    @property
+    def best_so_far(self) -> FloatArray:
+        """Running best value after each evaluation (NaN counts as worst)."""
+        v = np.where(np.isnan(self.values), -np.inf if self.maximize else np.inf, self.values)
+        return np.maximum.accumulate(v) if self.maximize else np.minimum.accumulate(v)
+
+
+def _split_output(out: Any, n: int) -> tuple[FloatArray, FloatArray | None]:
+    feats = None
+    if isinstance(out, tuple):
+        if len(out) != 2:
+            raise ValueError("objective: return values, or a (values, features) pair")
+        out, feats = out
+    vals = np.asarray(out, dtype=float)
+    if vals.ndim == 0 and n == 1:
+        vals = vals.reshape(1)
+    if vals.shape != (n,):
+        raise ValueError(f"objective: expected {n} values (shape ({n},)), got shape {vals.shape}")
+    F = None
+    if feats is not None:
+        F = np.asarray(feats, dtype=float)
+        if F.ndim == 0 or F.shape[0] != n:
+            raise ValueError(f"objective: features must have a leading dimension of {n}, got {F.shape}")
+        F = F.reshape(n, -1)
+    return vals, F
+
+
+def _evaluate(
+    fun: Callable[..., Any], X: FloatArray, vectorized: bool, executor: Executor | None
+) -> tuple[FloatArray, FloatArray | None]:
+    n = X.shape[0]
+    if vectorized:
+        if executor is None:
+            return _split_output(fun(X), n)
+        parts = list(executor.map(fun, [X[i : i + 1] for i in range(n)]))
+        outs = [_split_output(p, 1) for p in parts]
+    else:
+        rows = list(executor.map(fun, list(X))) if executor is not None else [fun(x) for x in X]
+        outs = [_split_output(r if not isinstance(r, tuple) else (np.asarray([r[0]]),
+                                                                   np.asarray(r[1])[None]), 1)
+                for r in rows]
+    vals = np.concatenate([o[0] for o in outs])
+    feats = [o[1] for o in outs]
+    if all(f is None for f in feats):
+        return vals, None
+    if any(f is None for f in feats):
+        raise ValueError("objective: returned features for some candidates and not others")
+    return vals, np.concatenate([f for f in feats if f is not None])
+
+
+def _result(opt: Optimizer, nit: int, t0: float, message: str, success: bool, sign: float,
+            maximize: bool) -> OptimizeResult:
+    X = opt.store.X.copy()
+    vals = sign * opt.store.values.copy()
+    best = opt.best_x
+    return OptimizeResult(
+        x=best,
+        fun=sign * opt.best_value if best is not None else (-np.inf if maximize else np.inf),
+        nfev=opt.n_told,
+        nit=nit,
+        success=success,
+        message=message,
+        history=History(X, vals, maximize=maximize),
+        optimizer=opt,
+        wall_time=time.perf_counter() - t0,
+    )
+
+
+def minimize(
+    fun: Callable[..., Any],
+    bounds: Any = None,
+    budget: int = 1000,
+    method: str | Optimizer = "lap3",
+    seed: int | None = None,
+    *,
+    dim: int | None = None,
+    x0: ArrayLike | None = None,
+    sigma0: float | None = None,
+    vectorized: bool = False,
+    batch_size: int | None = None,
+    executor: Executor | None = None,
+    callback: Callback | None = None,
+    progress: bool = False,
+    _sign: float = 1.0,
+    **options: Any,
+) -> OptimizeResult:
+    """Minimise ``fun`` with a fixed budget of evaluations.
+
+    Args:
+        fun: ``f(x) -> float`` (or ``-> (float, features)``) for one point of shape (D,); with
+            ``vectorized=True``, ``f(X) -> values`` (or ``(values, features)``) for a batch
+            X of shape (n, D).
+        bounds: ``(low, high)`` with ``dim``, a (D, 2) array, ``scipy.optimize.Bounds``, a
+            :class:`~lap3.Space`, or None with ``x0``/``sigma0`` for an unbounded space with a
+            Gaussian prior.
+        budget: Number of evaluations.
+        method: A registered optimiser name (see :func:`lap3.available_methods`) or an
+            :class:`~lap3.Optimizer` instance.
+        seed: Seed; the same seed gives the same result.
+        dim, x0, sigma0: See ``bounds``.
+        vectorized: Whether ``fun`` takes a batch.
+        batch_size: Candidates per ask (q); default: the optimiser's own preference.
+        executor: A ``concurrent.futures.Executor`` that evaluates candidates in parallel.
+        callback: Called with a partial result after every batch; return False to stop early.
+        progress: Show a progress bar.
+        **options: Options of the method (e.g. ``cp=1.0``, ``leaf_size=20`` for LaP3).
+
+    Returns:
+        A ``scipy.optimize.OptimizeResult`` with ``x``, ``fun``, ``nfev``, ``nit``, ``success``,
+        ``message``, ``history`` (:class:`History`), ``optimizer`` and ``wall_time``.
+
+    Raises:
+        ValueError: on bad bounds, budget, method or options.
+        ObjectiveError: when ``fun`` fails; its ``result`` keeps every evaluation made.
+    """
+    if isinstance(budget, bool) or not isinstance(budget, int | np.integer) or budget < 1:
+        raise ValueError(f"budget: expected a positive integer number of evaluations, got {budget!r}")
+    if not callable(fun):
+        raise TypeError(f"fun: expected a callable, got {type(fun).__name__}")
+    if isinstance(method, Optimizer):
+        opt = method
+        if options:
+            raise ValueError("options: pass them to the optimiser's constructor instead")
+    else:
+        space: Space = as_space(bounds, dim=dim, x0=x0, sigma0=sigma0)
+        opt = make_optimizer(method, space, seed=seed, **options)
+    if batch_size is not None and (not isinstance(batch_size, int | np.integer) or batch_size < 1):
+        raise ValueError(f"batch_size: expected a positive integer, got {batch_size!r}")
+    q = int(batch_size) if batch_size is not None else opt.batch_hint
+    maximize = _sign < 0
+    t0 = time.perf_counter()
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=int(budget), desc=opt.name, unit="eval")
+    nit = 0
+    message = "budget exhausted"
+    try:
+        while opt.n_told < budget:
+            n = min(q, int(budget) - opt.n_told)
+            X = opt.ask(n)
+            try:
+                vals, feats = _evaluate(fun, X, vectorized, executor)
+            except Exception as exc:
+                res = _result(opt, nit, t0, f"objective failed: {exc}", False, _sign, maximize)
+                raise ObjectiveError(f"objective failed after {opt.n_told} evaluations: {exc}",
+                                     res) from exc
+            opt.tell(X, _sign * vals, feats)
+            nit += 1
+            if bar is not None:
+                bar.update(n)
+                bar.set_postfix(best=f"{_sign * opt.best_value:.4g}")
+            if callback is not None:
+                if callback(_result(opt, nit, t0, "running", True, _sign, maximize)) is False:
+                    message = "stopped by callback"
+                    break
+    finally:
+        if bar is not None:
+            bar.close()
+    return _result(opt, nit, t0, message, True, _sign, maximize)
+
+
+def maximize(fun: Callable[..., Any], bounds: Any = None, budget: int = 1000,
+             method: str | Optimizer = "lap3", seed: int | None = None,
+             **kwargs: Any) -> OptimizeResult:
+    """Maximise ``fun`` (e.g. a planning return). Same arguments as :func:`minimize`.
+
+    The optimiser is told ``-fun``; the result's ``fun`` and ``history.values`` are in the
+    caller's sign (the maximum found and the returns as evaluated).
+    """
+    return minimize(fun, bounds, budget, method, seed, _sign=-1.0, **kwargs)

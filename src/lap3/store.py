@@ -1,0 +1,113 @@
+"""Append-only storage of every evaluated sample (SPEC section 1: LaP3 keeps all samples).
+
+Arrays grow by doubling, so adding a sample is amortised O(1) (the authors' per-sample
+``np.concatenate`` made a run O(n^2); SPEC section 5).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+def rank_safe(values: FloatArray) -> FloatArray:
+    """Map non-finite values to finite ones that keep their rank (minimisation).
+
+    NaN and +inf become worse than the worst finite value, -inf better than the best, each by
+    ``max(1, span)`` of the finite values. All non-finite gives zeros. This is the one place where
+    the "NaN ranks worst" rule of the conventions is implemented.
+    """
+    v = np.asarray(values, dtype=float)
+    finite = np.isfinite(v)
+    if finite.all():
+        return v
+    if not finite.any():
+        out = np.zeros_like(v)
+        out[np.isneginf(v)] = -1.0
+        return out
+    lo, hi = float(v[finite].min()), float(v[finite].max())
+    margin = max(1.0, hi - lo)
+    out = v.copy()
+    out[np.isnan(v) | np.isposinf(v)] = hi + margin
+    out[np.isneginf(v)] = lo - margin
+    return out
+
+
+class SampleStore:
+    """All told samples: points ``X`` (n, D), raw values (n,), optional features (n, F)."""
+
+    def __init__(self, dim: int) -> None:
+        self.dim = dim
+        self._X = np.empty((64, dim))
+        self._v = np.empty(64)
+        self._F: FloatArray | None = None
+        self.n = 0
+
+    def _grow(self, need: int) -> None:
+        cap = self._X.shape[0]
+        if need <= cap:
+            return
+        new = max(need, 2 * cap)
+        X = np.empty((new, self.dim))
+        X[: self.n] = self._X[: self.n]
+        v = np.empty(new)
+        v[: self.n] = self._v[: self.n]
+        self._X, self._v = X, v
+        if self._F is not None:
+            F = np.empty((new, self._F.shape[1]))
+            F[: self.n] = self._F[: self.n]
+            self._F = F
+
+    def add(self, X: FloatArray, values: FloatArray, features: FloatArray | None) -> NDArray[np.intp]:
+        """Append a batch; returns the indices the samples got."""
+        m = X.shape[0]
+        if features is not None:
+            if self._F is None:
+                if self.n > 0:
+                    raise ValueError(
+                        "features: earlier samples were told without features; tell features "
+                        "for every batch or for none"
+                    )
+                self._F = np.empty((self._X.shape[0], features.shape[1]))
+            elif features.shape[1] != self._F.shape[1]:
+                raise ValueError(
+                    f"features: expected {self._F.shape[1]} features per sample (as before), "
+                    f"got {features.shape[1]}"
+                )
+        elif self._F is not None:
+            raise ValueError("features: earlier batches had features; this one has none")
+        self._grow(self.n + m)
+        sl = slice(self.n, self.n + m)
+        self._X[sl] = X
+        self._v[sl] = values
+        if features is not None and self._F is not None:
+            self._F[sl] = features
+        self.n += m
+        return np.arange(sl.start, sl.stop)
+
+    @property
+    def X(self) -> FloatArray:
+        """Points, shape (n, D) (a view)."""
+        return self._X[: self.n]
+
+    @property
+    def values(self) -> FloatArray:
+        """Raw values as told, shape (n,) (a view)."""
+        return self._v[: self.n]
+
+    @property
+    def features(self) -> FloatArray | None:
+        """Features, shape (n, F), or None if none were told."""
+        return None if self._F is None else self._F[: self.n]
+
+    def clean_values(self) -> FloatArray:
+        """Values with non-finite entries mapped by :func:`rank_safe`."""
+        return rank_safe(self.values)
+
+    def best_index(self) -> int:
+        """Index of the best (lowest) sample; -1 when empty."""
+        if self.n == 0:
+            return -1
+        return int(np.argmin(self.clean_values()))
