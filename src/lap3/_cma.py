@@ -127,6 +127,10 @@ class CMAStream:
             if gen["left"] == 0:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
+                    if getattr(self.es, "_flgtelldone", False):
+                        # Several generations were in flight and one was told already:
+                        # pycma insists on ask/tell alternation, so re-open the iteration.
+                        self.es.ask()
                     self.es.tell(gen["raw"], gen["vals"].tolist())
                 self.n_generations += 1
                 del self._gens[g]

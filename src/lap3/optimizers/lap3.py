@@ -1,0 +1,276 @@
+"""LaP3 (Latent Space Partitions for Path Planning) and LaMCTS, one ask/tell optimiser.
+
+The loop of SPEC section 1:
+
+1. ``n_init`` initial samples (Latin hypercube in a box, N(x0, sigma0^2 I) otherwise).
+2. Every ``repartition_every`` evaluations the tree is rebuilt from all samples (Algorithm 2,
+   :mod:`lap3.partition.tree`) on the latent s(x) (:mod:`lap3.latent`).
+3. Each ask walks the tree by UCB on the node's max (LaP3) or mean (LaMCTS)
+   (:mod:`lap3.partition.ucb`).
+4. The inner sampler proposes the batch inside the selected leaf (:mod:`lap3.samplers`).
+5. Each told value is credited to the leaf and its ancestors until the next rebuild.
+
+Utility = -value: the tree speaks "higher is better" like the paper, the optimiser minimises
+like every optimiser in the package.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from lap3.base import IntArray, Optimizer, register
+from lap3.latent import LatentMap, available_latents, make_latent
+from lap3.partition.split import SplitConfig
+from lap3.partition.tree import Node, PartitionTree
+from lap3.partition.ucb import select_leaf
+from lap3.samplers import CMAESSampler, InnerSampler, LeafContext, UniformSampler
+from lap3.space import FloatArray
+
+# Child-stream keys (see Optimizer.child_rng).
+_RNG_SELECT, _RNG_SAMPLER, _RNG_INIT = 1, 2, 3
+
+
+@dataclass(frozen=True)
+class LaP3Config:
+    """Options of :class:`LaP3` (defaults: lap3's recommended setting for black-box use).
+
+    Attributes:
+        n_init: Initial samples (authors: 50; 5 for the 50-query compiler task).
+        leaf_size: N_thres: nodes with at least this many samples are split (authors: 20).
+        repartition_every: Evaluations between tree rebuilds (authors: 50).
+        repartition_growth: Also wait for this fraction of the sample count between rebuilds
+            (0 keeps the fixed interval; > 0 keeps rebuild cost bounded at large budgets).
+        cp: Exploration constant Cp.
+        ucb: ``"sqrt"`` (authors' code: sqrt(n_parent)) or ``"log"`` (paper text).
+        node_value: ``"max"`` (LaP3) or ``"mean"`` (LaMCTS; the "-mean" ablation).
+        normalize: Divide values by the observed range so Cp is scale-free.
+        descend: Walk the tree (True) or pick the best-UCB leaf directly ("-notree").
+        latent: Partition latent: ``"auto"`` (features if the objective returns them, else x),
+            ``"x"`` ("-nolatent"), ``"features"``, ``"pca"``, ``"pca-features"`` or a name
+            registered with :func:`lap3.latent.register_latent`.
+        latent_dim: Components for PCA latents.
+        cluster_on_value: 2-means on [s(x), value] (True) or s(x) alone.
+        standardize: Standardise clustering inputs (see :mod:`lap3.partition.split`).
+        value_weight: Weight of the value column in 2-means.
+        svm_c: First SVM C (retried x10 up to 1e10).
+        svm_max_samples: Cap on SVM training samples per node.
+        sampler: ``"cmaes"`` or ``"uniform"``.
+        persist: Keep CMA-ES runs alive across selections and rebuilds (lap3) or restart
+            each selection (authors).
+        popsize: CMA-ES population (None: 4 + 3 ln D).
+        top_k: Samples for the warm start (authors: 20).
+        sigma_mult: Warm-start step-size multiplier.
+        sigma_min: Warm-start step-size floor (authors: 1 on their unbounded tasks).
+        max_streams: CMA-ES runs kept alive at once.
+        restrict_to_region: Reject candidates outside the leaf's region (LaMCTS); needs a
+            latent computable from x.
+        max_depth: Depth limit of the tree.
+    """
+
+    n_init: int = 50
+    leaf_size: int = 20
+    repartition_every: int = 50
+    repartition_growth: float = 0.0
+    cp: float = 0.05
+    ucb: str = "sqrt"
+    node_value: str = "max"
+    normalize: bool = True
+    descend: bool = True
+    latent: str = "auto"
+    latent_dim: int | None = None
+    cluster_on_value: bool = True
+    standardize: bool = True
+    value_weight: float = 1.0
+    svm_c: float = 1.0
+    svm_max_samples: int = 1000
+    sampler: str = "cmaes"
+    persist: bool = True
+    popsize: int | None = None
+    top_k: int = 20
+    sigma_mult: float = 1.0
+    sigma_min: float = 0.0
+    max_streams: int = 8
+    restrict_to_region: bool = False
+    max_depth: int = 64
+
+    def __post_init__(self) -> None:
+        def pos_int(name: str, low: int = 1) -> None:
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < low:
+                raise ValueError(f"{name}: expected an integer >= {low}, got {v!r}")
+
+        for name, low in (("n_init", 1), ("leaf_size", 4), ("repartition_every", 1),
+                          ("top_k", 1), ("max_streams", 1), ("max_depth", 1),
+                          ("svm_max_samples", 8)):
+            pos_int(name, low)
+        for name in ("cp", "repartition_growth", "sigma_min", "value_weight"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and np.isfinite(v) and v >= 0):
+                raise ValueError(f"{name}: expected a finite number >= 0, got {v!r}")
+        for name in ("sigma_mult", "svm_c"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and np.isfinite(v) and v > 0):
+                raise ValueError(f"{name}: expected a finite number > 0, got {v!r}")
+        if self.ucb not in ("sqrt", "log"):
+            raise ValueError(f"ucb: expected 'sqrt' or 'log', got {self.ucb!r}")
+        if self.node_value not in ("max", "mean"):
+            raise ValueError(f"node_value: expected 'max' or 'mean', got {self.node_value!r}")
+        if self.sampler not in ("cmaes", "uniform"):
+            raise ValueError(f"sampler: expected 'cmaes' or 'uniform', got {self.sampler!r}")
+        if self.latent not in available_latents():
+            raise ValueError(f"latent: unknown {self.latent!r}; choose from {', '.join(available_latents())}")
+        if self.popsize is not None:
+            pos_int("popsize", 2)
+        if self.restrict_to_region and self.sampler == "cmaes" and self.persist:
+            raise ValueError("restrict_to_region: needs persist=False with the cmaes sampler")
+
+
+@register
+class LaP3(Optimizer):
+    """LaP3: MCTS over a learned latent partition, CMA-ES inside the selected region.
+
+    Minimises. Pass per-sample ``features`` to :meth:`tell` (or return them from the objective
+    in :func:`lap3.minimize`) to partition on outcomes instead of x.
+    """
+
+    name = "lap3"
+    Config = LaP3Config
+    config: LaP3Config
+
+    def _setup(self) -> None:
+        c = self.config
+        self._select_rng = self.child_rng(_RNG_SELECT)
+        srng = self.child_rng(_RNG_SAMPLER)
+        self.sampler: InnerSampler
+        if c.sampler == "cmaes":
+            self.sampler = CMAESSampler(self.space, srng, popsize=c.popsize, top_k=c.top_k,
+                                        sigma_mult=c.sigma_mult, sigma_min=c.sigma_min,
+                                        persist=c.persist, max_streams=c.max_streams)
+        else:
+            self.sampler = UniformSampler(self.space, srng)
+        self._init_X = self.space.sample_init(self.child_rng(_RNG_INIT), c.n_init)
+        self._init_given = 0
+        self.tree: PartitionTree | None = None
+        self.latent_map: LatentMap | None = None
+        self._epoch = 0
+        self._n_at_build = 0
+        self._split = SplitConfig(use_value=c.cluster_on_value, standardize=c.standardize,
+                                  value_weight=c.value_weight, svm_c=c.svm_c,
+                                  svm_max_samples=c.svm_max_samples)
+        self._ticket_info: dict[int, tuple[int, list[Node], Any]] = {}
+        self.last_path: list[Node] = []
+
+    # -- tree ------------------------------------------------------------------------------
+    def _needs_rebuild(self) -> bool:
+        if self.tree is None:
+            return True
+        since = self.n_told - self._n_at_build
+        c = self.config
+        return since >= max(c.repartition_every, int(c.repartition_growth * self.n_told))
+
+    def rebuild(self) -> PartitionTree:
+        """Rebuild the partition from all samples (Algorithm 2); returns the new tree."""
+        c = self.config
+        st = self.store
+        latent = make_latent(c.latent, st.features is not None, latent_dim=c.latent_dim)
+        latent.fit(st.X, st.features)
+        Z = np.asarray(latent.transform(st.X, st.features), dtype=float)
+        self._epoch += 1
+        self.tree = PartitionTree(Z, -st.clean_values(), c.leaf_size, self._split,
+                                  self._entropy, self._epoch, c.max_depth)
+        self.latent_map = latent
+        self._n_at_build = self.n_told
+        self.sampler.on_rebuild()
+        return self.tree
+
+    def _region_test(self, path: list[Node]) -> Any:
+        if not self.config.restrict_to_region or self.tree is None or self.latent_map is None:
+            return None
+        if self.latent_map.uses_features:
+            raise ValueError("restrict_to_region: the latent uses features, which exist only "
+                             "after evaluation; use latent='x' or a PCA of x")
+        tree, lm, leaf = self.tree, self.latent_map, path[-1]
+        return lambda Xc: tree.contains(leaf, np.asarray(lm.transform(Xc, None), dtype=float))
+
+    # -- ask/tell --------------------------------------------------------------------------
+    def _ask(self, n: int, tickets: IntArray) -> FloatArray:
+        c = self.config
+        out: list[FloatArray] = []
+        k = 0
+        while k < n and self._init_given < c.n_init:  # step 1
+            take = min(n - k, c.n_init - self._init_given)
+            out.append(self._init_X[self._init_given : self._init_given + take])
+            self._init_given += take
+            k += take
+        if k < n:
+            if self.n_told == 0:
+                # Nothing told yet (a batch larger than n_init): more initial-design points.
+                out.append(self.space.sample_uniform(self.rng, n - k))
+            else:
+                if self._needs_rebuild():
+                    self.rebuild()  # step 2
+                assert self.tree is not None
+                shift, scale = self._value_scale()
+                path = select_leaf(self.tree, self._select_rng, c.cp, c.node_value, c.ucb,
+                                   shift, scale, descend=c.descend)  # step 3
+                self.last_path = path
+                leaf = path[-1]
+                ctx = LeafContext(key=leaf.path, epoch=self._epoch, indices=leaf.indices,
+                                  X=self.store.X[leaf.indices],
+                                  utility=self.tree.utility[leaf.indices],
+                                  region=self._region_test(path))
+                Xs, tokens = self.sampler.propose(ctx, n - k)  # step 4
+                for j, tok in enumerate(tokens):
+                    self._ticket_info[int(tickets[k + j])] = (self._epoch, path, tok)
+                out.append(self.space.clip(np.asarray(Xs, dtype=float)))
+        return np.concatenate(out)
+
+    def _value_scale(self) -> tuple[float, float]:
+        if not self.config.normalize or self.n_told == 0:
+            return 0.0, 1.0
+        u = -self.store.clean_values()
+        lo, hi = float(u.min()), float(u.max())
+        return lo, (hi - lo) if hi > lo else 1.0
+
+    def _tell(self, X: FloatArray, values: FloatArray, features: FloatArray | None,
+              tickets: IntArray, indices: IntArray) -> None:
+        toks: list[Any] = []
+        vals: list[float] = []
+        idxs: list[int] = []
+        for t, v, i in zip(tickets, values, indices, strict=True):
+            info = self._ticket_info.pop(int(t), None)
+            if info is None:
+                continue
+            epoch, path, tok = info
+            if epoch == self._epoch:
+                for node in path:  # step 5: credit the leaf and its ancestors
+                    node.credit(-float(v))
+            toks.append(tok)
+            vals.append(float(v))
+            idxs.append(int(i))
+        if toks:
+            self.sampler.observe(toks, np.asarray(vals), np.asarray(idxs, dtype=np.intp))
+
+
+@dataclass(frozen=True)
+class LaMCTSConfig(LaP3Config):
+    """LaMCTS (Wang et al. 2020) as the paper's baseline: mean UCB, partition on x (with the
+    value), candidates restricted to the region, a fresh warm-started CMA-ES per selection
+    (the appendix's LaMCTS-CMA; the original used TuRBO/BO)."""
+
+    node_value: str = "mean"
+    latent: str = "x"
+    persist: bool = False
+    restrict_to_region: bool = True
+    repartition_every: int = 20
+
+
+@register
+class LaMCTS(LaP3):
+    """LaMCTS baseline (see :class:`LaMCTSConfig`)."""
+
+    name = "lamcts"
+    Config = LaMCTSConfig

@@ -1,0 +1,175 @@
+"""One split of Algorithm 2 (appendix A, lines 6-9): 2-means, then an SVM boundary.
+
+Line 7: the node's samples are clustered by 2-means on [s(x), value]. The authors clustered the
+raw vectors, so with a high-dimensional latent the value column hardly mattered (SPEC 1.2). Here
+each latent column is z-scored within the node and the latent block is scaled by 1/sqrt(k), so it
+carries unit total variance; the z-scored value column gets weight ``value_weight`` (default 1).
+The value thus counts as much as the whole latent, whatever k is.
+
+Lines 8-9: an RBF SVM (gamma = 1/k, C = 1, retried with C = 10 ... 1e10 when it predicts one
+class, as the authors did) learns s(x) -> cluster label, and its *predictions* define the
+children, so that a later membership walk agrees with the assignment. The child with the higher
+max utility is "good". Any degenerate case (a cluster or predicted side with < 2 samples,
+constant data, an SVM failure) returns ``None``: the node stays a leaf. Nothing here raises on
+ties or duplicates.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from sklearn.exceptions import ConvergenceWarning
+from sklearn.svm import SVC
+
+from lap3.space import FloatArray
+
+IntArray = NDArray[np.intp]
+
+
+@dataclass(frozen=True)
+class SplitConfig:
+    """Options of a split.
+
+    Attributes:
+        use_value: Cluster on [s(x), value] (True, Algorithm 2 / LaMCTS) or on s(x) alone.
+        standardize: Z-score columns before clustering (see module docstring); False is the
+            authors' raw clustering.
+        value_weight: Weight of the standardised value column.
+        svm_c: First SVM regularisation constant (retries multiply it by 10 up to 1e10).
+        svm_max_samples: Train the SVM on at most this many samples (a stratified random
+            subset); all samples are then assigned by its predictions. Keeps rebuilds
+            O(n) instead of O(n^2) at large budgets.
+        kmeans_restarts: Restarts of 2-means (best inertia kept).
+    """
+
+    use_value: bool = True
+    standardize: bool = True
+    value_weight: float = 1.0
+    svm_c: float = 1.0
+    svm_max_samples: int = 1000
+    kmeans_restarts: int = 3
+
+
+@dataclass
+class SplitResult:
+    """A successful split: the boundary and which samples went where."""
+
+    svm: SVC
+    mean: FloatArray
+    scale: FloatArray
+    good_label: int
+    labels: IntArray  # SVM prediction per node sample, in node order
+
+    def predict(self, Z: FloatArray) -> IntArray:
+        """SVM labels of latent vectors Z (n, k)."""
+        return np.asarray(self.svm.predict((Z - self.mean) / self.scale), dtype=np.intp)
+
+    def is_good(self, Z: FloatArray) -> NDArray[np.bool_]:
+        """Whether each latent vector falls on the good side."""
+        return self.predict(Z) == self.good_label
+
+
+def _zscore(A: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    mean = A.mean(axis=0)
+    scale = A.std(axis=0)
+    scale = np.where(scale > 1e-12 * (1.0 + np.abs(mean)), scale, 1.0)
+    return (A - mean) / scale, mean, scale
+
+
+def two_means(P: FloatArray, rng: np.random.Generator, restarts: int = 3,
+              iters: int = 50) -> IntArray | None:
+    """2-means (k-means++ seeding, Lloyd iterations) of rows of P; None if not separable.
+
+    A small dedicated routine: scikit-learn's KMeans costs milliseconds of overhead per call,
+    which would dominate a rebuild along a whole tree path.
+    """
+    n = P.shape[0]
+    best: IntArray | None = None
+    best_inertia = np.inf
+    for _ in range(max(1, restarts)):
+        c0 = P[rng.integers(n)]
+        d0 = ((P - c0) ** 2).sum(axis=1)
+        tot = d0.sum()
+        if tot <= 0:
+            return None  # all points identical
+        c1 = P[rng.choice(n, p=d0 / tot)]
+        C = np.stack([c0, c1])
+        labels = np.zeros(n, dtype=np.intp)
+        for _it in range(iters):
+            d = ((P[:, None, :] - C[None, :, :]) ** 2).sum(axis=2)
+            new = np.argmin(d, axis=1).astype(np.intp)
+            if _it > 0 and np.array_equal(new, labels):
+                break
+            labels = new
+            for k in (0, 1):
+                m = labels == k
+                if m.any():
+                    C[k] = P[m].mean(axis=0)
+        counts = np.bincount(labels, minlength=2)
+        if counts.min() == 0:
+            continue
+        inertia = float(((P - C[labels]) ** 2).sum())
+        if inertia < best_inertia:
+            best, best_inertia = labels, inertia
+    return best
+
+
+def split_node(Z: FloatArray, utility: FloatArray, rng: np.random.Generator,
+               config: SplitConfig) -> SplitResult | None:
+    """Split one node's samples (latent Z (n, k), utility (n,), higher is better).
+
+    Returns:
+        The split, or None when the node must stay a leaf.
+    """
+    n, k = Z.shape
+    if n < 4:
+        return None
+    if config.standardize:
+        Zs, mean, scale = _zscore(Z)
+        P = Zs / np.sqrt(k)
+        if config.use_value:
+            us, _, _ = _zscore(utility[:, None])
+            P = np.hstack([P, config.value_weight * us])
+    else:
+        mean, scale = np.zeros(k), np.ones(k)
+        Zs = Z
+        P = np.hstack([Z, utility[:, None]]) if config.use_value else Z
+    clusters = two_means(P, rng, config.kmeans_restarts)
+    if clusters is None or np.bincount(clusters, minlength=2).min() < 2:
+        return None
+    # SVM on s(x) -> cluster (line 8), on a stratified subset for large nodes.
+    train = np.arange(n)
+    if n > config.svm_max_samples:
+        frac = config.svm_max_samples / n
+        parts = []
+        for lab in (0, 1):
+            idx = np.flatnonzero(clusters == lab)
+            take = max(2, int(round(frac * idx.size)))
+            parts.append(rng.choice(idx, size=min(take, idx.size), replace=False))
+        train = np.sort(np.concatenate(parts))
+    c = config.svm_c
+    svm: SVC | None = None
+    labels: IntArray | None = None
+    while c <= 1e10:
+        cand = SVC(kernel="rbf", gamma=1.0 / k, C=c, max_iter=200_000)
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", ConvergenceWarning)
+                cand.fit(Zs[train], clusters[train])
+            pred = np.asarray(cand.predict(Zs), dtype=np.intp)
+        except (ValueError, np.linalg.LinAlgError):
+            return None
+        if np.bincount(pred, minlength=2).min() >= 2:
+            svm, labels = cand, pred
+            break
+        c *= 10.0
+    if svm is None or labels is None:
+        return None
+    # Good child: higher max utility (LaP3); ties broken by the mean, then label 0.
+    stats = [(float(utility[labels == lab].max()), float(utility[labels == lab].mean()))
+             for lab in (0, 1)]
+    good = 0 if stats[0] >= stats[1] else 1
+    return SplitResult(svm=svm, mean=mean, scale=scale, good_label=good, labels=labels)

@@ -1,0 +1,163 @@
+"""The partition tree of Algorithm 2, built lazily.
+
+The tree is rebuilt from all samples every ``repartition_every`` evaluations (SPEC 1.2). A node
+is split only when something needs its children (a selection walk, :meth:`build_all`, a
+membership test). Each node's split uses a random stream derived from (seed, rebuild epoch, node
+path) alone, so the lazily built tree is exactly the tree a full breadth-first build (Algorithm 2's
+queue) would give; only the cost differs: a selection touches one root-to-leaf path instead of
+every node.
+
+Utilities are "higher is better" (utility = -value of the minimised objective).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from lap3.partition.split import SplitConfig, SplitResult, split_node
+from lap3.space import FloatArray
+
+IntArray = NDArray[np.intp]
+
+_TREE_STREAM = 101  # spawn-key prefix of the per-node streams
+
+
+@dataclass(eq=False)
+class Node:
+    """A region of the search space.
+
+    Attributes:
+        indices: Store rows of the samples in this region at build time.
+        path: Child choices from the root (0 = good, 1 = bad).
+        n: Visit count: samples at build time plus samples credited since (step 5).
+        vmax: Max utility (LaP3's node value).
+        vsum: Sum of utilities (for the mean value of LaMCTS).
+        split: The boundary, once split; None for a leaf or an unsplittable node.
+        children: (good, bad) once split.
+    """
+
+    indices: IntArray
+    path: tuple[int, ...]
+    n: int
+    vmax: float
+    vsum: float
+    split: SplitResult | None = None
+    children: tuple[Node, Node] | None = None
+    expanded: bool = False
+    parent: Node | None = field(default=None, repr=False)
+
+    @property
+    def depth(self) -> int:
+        """Distance from the root."""
+        return len(self.path)
+
+    @property
+    def mean(self) -> float:
+        """Mean utility."""
+        return self.vsum / max(self.n, 1)
+
+    def credit(self, utility: float) -> None:
+        """Back-propagate one new sample into this node (step 5)."""
+        self.n += 1
+        self.vsum += utility
+        if utility > self.vmax:
+            self.vmax = utility
+
+
+class PartitionTree:
+    """Recursive 2-means + SVM partition of latent vectors (Algorithm 2).
+
+    Args:
+        Z: Latent vectors of all samples, shape (n, k).
+        utility: Utilities (higher is better), shape (n,), finite.
+        leaf_size: N_thres: a node with at least this many samples is split.
+        config: Split options.
+        entropy: Seed entropy of the owning optimiser.
+        epoch: Rebuild counter (part of every node's random stream).
+        max_depth: Optional depth limit.
+    """
+
+    def __init__(self, Z: FloatArray, utility: FloatArray, leaf_size: int, config: SplitConfig,
+                 entropy: int, epoch: int, max_depth: int = 64) -> None:
+        if Z.shape[0] != utility.shape[0]:
+            raise ValueError("Z and utility must have the same number of rows")
+        self.Z = Z
+        self.utility = utility
+        self.leaf_size = int(leaf_size)
+        self.config = config
+        self.entropy = entropy
+        self.epoch = epoch
+        self.max_depth = max_depth
+        idx = np.arange(Z.shape[0])
+        self.root = self._make_node(idx, ())
+
+    def _make_node(self, idx: IntArray, path: tuple[int, ...], parent: Node | None = None) -> Node:
+        u = self.utility[idx]
+        return Node(indices=idx, path=path, n=int(idx.size), vmax=float(u.max()),
+                    vsum=float(u.sum()), parent=parent)
+
+    def _node_rng(self, path: tuple[int, ...]) -> np.random.Generator:
+        code = int("1" + "".join(map(str, path)), 2)  # unique per path
+        ss = np.random.SeedSequence(self.entropy, spawn_key=(_TREE_STREAM, self.epoch, code))
+        return np.random.default_rng(ss)
+
+    def expand(self, node: Node) -> tuple[Node, Node] | None:
+        """Split ``node`` if it qualifies (Algorithm 2 lines 6-11); cached."""
+        if node.expanded:
+            return node.children
+        node.expanded = True
+        if node.indices.size < self.leaf_size or node.depth >= self.max_depth:
+            return None
+        res = split_node(self.Z[node.indices], self.utility[node.indices],
+                         self._node_rng(node.path), self.config)
+        if res is None:
+            return None
+        good_mask = res.labels == res.good_label
+        node.split = res
+        good = self._make_node(node.indices[good_mask], (*node.path, 0), node)
+        bad = self._make_node(node.indices[~good_mask], (*node.path, 1), node)
+        node.children = (good, bad)
+        return node.children
+
+    def build_all(self) -> list[Node]:
+        """Expand every node breadth-first (Algorithm 2's queue); return the leaves."""
+        leaves: list[Node] = []
+        queue = [self.root]
+        while queue:
+            node = queue.pop(0)
+            ch = self.expand(node)
+            if ch is None:
+                leaves.append(node)
+            else:
+                queue.extend(ch)
+        return leaves
+
+    def contains(self, node: Node, Zq: FloatArray) -> NDArray[np.bool_]:
+        """Whether latent vectors fall in ``node``'s region (walk the SVMs along its path)."""
+        inside = np.ones(Zq.shape[0], dtype=bool)
+        cur = self.root
+        for step in node.path:
+            if cur.split is None or cur.children is None:  # pragma: no cover - path is valid
+                break
+            good = cur.split.is_good(Zq[inside]) if inside.any() else np.zeros(0, bool)
+            side_ok = good if step == 0 else ~good
+            sub = np.flatnonzero(inside)
+            inside[sub[~side_ok]] = False
+            cur = cur.children[step]
+        return inside
+
+    def locate(self, Zq: FloatArray) -> list[Node]:
+        """The leaf (of the fully expanded tree) each latent vector falls in."""
+        out: list[Node] = []
+        for z in Zq:
+            cur = self.root
+            while True:
+                ch = self.expand(cur)
+                if ch is None or cur.split is None:
+                    break
+                cur = ch[0] if bool(cur.split.is_good(z[None])[0]) else ch[1]
+            out.append(cur)
+        return out
