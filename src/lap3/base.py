@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from lap3.space import FloatArray, Space, check_points
-from lap3.store import SampleStore, rank_safe
+from lap3.store import SampleStore
 
 STATE_VERSION = 1
 
@@ -63,7 +63,8 @@ class Optimizer(ABC):
         elif not isinstance(config, self.Config):
             raise TypeError(f"config: expected {self.Config.__name__}, got {type(config).__name__}")
         self.config = config
-        if seed is not None and (not isinstance(seed, int | np.integer) or seed < 0):
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int | np.integer)
+                                 or seed < 0):
             raise ValueError(f"seed: expected a non-negative integer or None, got {seed!r}")
         self._entropy = int(np.random.SeedSequence(seed).entropy)  # type: ignore[arg-type]
         self._reset()
@@ -161,7 +162,7 @@ class Optimizer(ABC):
         self._log_X.append(Xa.copy())
         self._log_v.append(v.copy())
         self._log_F.append(None if F is None else F.copy())
-        self._tell(Xa, rank_safe(self.store.values)[indices], F, tickets, indices)
+        self._tell(Xa, self.store.rank_safe_batch(v), F, tickets, indices)
 
     @property
     def batch_hint(self) -> int:
@@ -296,8 +297,8 @@ _REGISTRY: dict[str, type[Optimizer]] = {}
 
 def register(klass: type[Optimizer]) -> type[Optimizer]:
     """Class decorator: make an optimiser available by its ``name``."""
-    if not klass.name:
-        raise ValueError("register: optimiser class needs a name")
+    if not klass.name or klass.name != klass.name.lower().replace("_", "-"):
+        raise ValueError(f"register: optimiser name {klass.name!r} must be lower-case, '-' not '_'")
     _REGISTRY[klass.name] = klass
     return klass
 

@@ -44,6 +44,9 @@ class SampleStore:
         self._v = np.empty(64)
         self._F: FloatArray | None = None
         self.n = 0
+        self._best = -1  # index of the best sample (NaN counts as +inf)
+        self._lo = np.inf  # finite min and max, for rank_safe_batch
+        self._hi = -np.inf
 
     def _grow(self, need: int) -> None:
         cap = self._X.shape[0]
@@ -85,7 +88,37 @@ class SampleStore:
         if features is not None and self._F is not None:
             self._F[sl] = features
         self.n += m
+        key = np.where(np.isnan(values), np.inf, values)
+        j = int(np.argmin(key))
+        if self._best < 0 or key[j] < self._key(self._best):
+            self._best = sl.start + j
+        fin = values[np.isfinite(values)]
+        if fin.size:
+            self._lo = min(self._lo, float(fin.min()))
+            self._hi = max(self._hi, float(fin.max()))
         return np.arange(sl.start, sl.stop)
+
+    @property
+    def finite_range(self) -> tuple[float, float]:
+        """(min, max) of the finite values told so far ((inf, -inf) if none)."""
+        return self._lo, self._hi
+
+    def _key(self, i: int) -> float:
+        v = float(self._v[i])
+        return np.inf if np.isnan(v) else v
+
+    def rank_safe_batch(self, values: FloatArray) -> FloatArray:
+        """:func:`rank_safe` of a batch relative to all stored values, in O(batch) time."""
+        v = np.asarray(values, dtype=float)
+        if np.isfinite(v).all():
+            return v
+        if not np.isfinite(self._lo):
+            return rank_safe(v)
+        margin = max(1.0, self._hi - self._lo)
+        out = v.copy()
+        out[np.isnan(v) | np.isposinf(v)] = self._hi + margin
+        out[np.isneginf(v)] = self._lo - margin
+        return out
 
     @property
     def X(self) -> FloatArray:
@@ -108,6 +141,4 @@ class SampleStore:
 
     def best_index(self) -> int:
         """Index of the best (lowest) sample; -1 when empty."""
-        if self.n == 0:
-            return -1
-        return int(np.argmin(self.clean_values()))
+        return self._best

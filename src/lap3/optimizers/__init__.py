@@ -1,5 +1,11 @@
 """Built-in optimisers; importing this package registers them."""
 
+from lap3.optimizers.cem import CEM
+from lap3.optimizers.cmaes import CMAES
 from lap3.optimizers.random_search import RandomSearch
+from lap3.optimizers.voo import VOO
 
-__all__ = ["RandomSearch"]
+__all__ = ["CEM", "CMAES", "RandomSearch", "VOO"]
+from lap3.optimizers.lap3 import LaMCTS, LaP3  # noqa: E402
+
+__all__ += ["LaMCTS", "LaP3"]

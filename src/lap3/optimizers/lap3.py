@@ -31,6 +31,7 @@ from lap3.space import FloatArray
 
 # Child-stream keys (see Optimizer.child_rng).
 _RNG_SELECT, _RNG_SAMPLER, _RNG_INIT = 1, 2, 3
+_RNG_TREE_SUBSET = 1000  # + epoch
 
 
 @dataclass(frozen=True)
@@ -68,6 +69,9 @@ class LaP3Config:
         restrict_to_region: Reject candidates outside the leaf's region (LaMCTS); needs a
             latent computable from x.
         max_depth: Depth limit of the tree.
+        tree_max_samples: Build the tree on at most this many samples: the best half of them
+            and a random draw from the rest (all samples while the count is below it; the
+            authors' budgets never exceed it). Keeps rebuilds cheap at large budgets.
     """
 
     n_init: int = 50
@@ -95,6 +99,7 @@ class LaP3Config:
     max_streams: int = 8
     restrict_to_region: bool = False
     max_depth: int = 64
+    tree_max_samples: int = 2000
 
     def __post_init__(self) -> None:
         def pos_int(name: str, low: int = 1) -> None:
@@ -104,7 +109,7 @@ class LaP3Config:
 
         for name, low in (("n_init", 1), ("leaf_size", 4), ("repartition_every", 1),
                           ("top_k", 1), ("max_streams", 1), ("max_depth", 1),
-                          ("svm_max_samples", 8)):
+                          ("svm_max_samples", 8), ("tree_max_samples", 16)):
             pos_int(name, low)
         for name in ("cp", "repartition_growth", "sigma_min", "value_weight"):
             v = getattr(self, name)
@@ -161,6 +166,7 @@ class LaP3(Optimizer):
                                   value_weight=c.value_weight, svm_c=c.svm_c,
                                   svm_max_samples=c.svm_max_samples)
         self._ticket_info: dict[int, tuple[int, list[Node], Any]] = {}
+        self._tree_rows = np.zeros(0, dtype=np.intp)  # store row of each tree sample
         self.last_path: list[Node] = []
 
     # -- tree ------------------------------------------------------------------------------
@@ -175,12 +181,23 @@ class LaP3(Optimizer):
         """Rebuild the partition from all samples (Algorithm 2); returns the new tree."""
         c = self.config
         st = self.store
-        latent = make_latent(c.latent, st.features is not None, latent_dim=c.latent_dim)
-        latent.fit(st.X, st.features)
-        Z = np.asarray(latent.transform(st.X, st.features), dtype=float)
         self._epoch += 1
-        self.tree = PartitionTree(Z, -st.clean_values(), c.leaf_size, self._split,
+        values = st.clean_values()
+        rows = np.arange(st.n)
+        if st.n > c.tree_max_samples:
+            half = c.tree_max_samples // 2
+            order = np.argsort(values, kind="stable")
+            rest = self.child_rng(_RNG_TREE_SUBSET + self._epoch).choice(
+                order[half:], size=c.tree_max_samples - half, replace=False)
+            rows = np.sort(np.concatenate([order[:half], rest]))
+        X = st.X[rows]
+        F = None if st.features is None else st.features[rows]
+        latent = make_latent(c.latent, F is not None, latent_dim=c.latent_dim)
+        latent.fit(X, F)
+        Z = np.asarray(latent.transform(X, F), dtype=float)
+        self.tree = PartitionTree(Z, -values[rows], c.leaf_size, self._split,
                                   self._entropy, self._epoch, c.max_depth)
+        self._tree_rows = rows
         self.latent_map = latent
         self._n_at_build = self.n_told
         self.sampler.on_rebuild()
@@ -218,8 +235,9 @@ class LaP3(Optimizer):
                                    shift, scale, descend=c.descend)  # step 3
                 self.last_path = path
                 leaf = path[-1]
-                ctx = LeafContext(key=leaf.path, epoch=self._epoch, indices=leaf.indices,
-                                  X=self.store.X[leaf.indices],
+                rows = self._tree_rows[leaf.indices]
+                ctx = LeafContext(key=leaf.path, epoch=self._epoch, indices=rows,
+                                  X=self.store.X[rows],
                                   utility=self.tree.utility[leaf.indices],
                                   region=self._region_test(path))
                 Xs, tokens = self.sampler.propose(ctx, n - k)  # step 4
@@ -231,9 +249,10 @@ class LaP3(Optimizer):
     def _value_scale(self) -> tuple[float, float]:
         if not self.config.normalize or self.n_told == 0:
             return 0.0, 1.0
-        u = -self.store.clean_values()
-        lo, hi = float(u.min()), float(u.max())
-        return lo, (hi - lo) if hi > lo else 1.0
+        vlo, vhi = self.store.finite_range
+        if not vhi > vlo:
+            return 0.0, 1.0
+        return -vhi, vhi - vlo  # utilities = -values: shift by the worst, scale by the range
 
     def _tell(self, X: FloatArray, values: FloatArray, features: FloatArray | None,
               tickets: IntArray, indices: IntArray) -> None:

@@ -96,21 +96,23 @@ def two_means(P: FloatArray, rng: np.random.Generator, restarts: int = 3,
         if tot <= 0:
             return None  # all points identical
         c1 = P[rng.choice(n, p=d0 / tot)]
-        C = np.stack([c0, c1])
         labels = np.zeros(n, dtype=np.intp)
-        for _it in range(iters):
-            d = ((P[:, None, :] - C[None, :, :]) ** 2).sum(axis=2)
-            new = np.argmin(d, axis=1).astype(np.intp)
-            if _it > 0 and np.array_equal(new, labels):
+        for it in range(iters):
+            # Nearest of two centres: sign of the projection on (c1 - c0) against the midpoint.
+            new = (P @ (c1 - c0) > 0.5 * (c1 @ c1 - c0 @ c0)).astype(np.intp)
+            if it > 0 and np.array_equal(new, labels):
                 break
             labels = new
-            for k in (0, 1):
-                m = labels == k
-                if m.any():
-                    C[k] = P[m].mean(axis=0)
+            m1 = labels.sum()
+            if m1 == 0 or m1 == n:
+                break
+            w = labels[:, None].astype(float)
+            c1 = (w * P).sum(axis=0) / m1
+            c0 = ((1.0 - w) * P).sum(axis=0) / (n - m1)
         counts = np.bincount(labels, minlength=2)
         if counts.min() == 0:
             continue
+        C = np.stack([c0, c1])
         inertia = float(((P - C[labels]) ** 2).sum())
         if inertia < best_inertia:
             best, best_inertia = labels, inertia

@@ -1,0 +1,143 @@
+"""LaP3-specific behaviour: features latent, ablations, region restriction, minimize API."""
+
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import pytest
+
+import lap3
+from lap3 import Space
+from lap3.base import make_optimizer
+
+from .conftest import ackley, sphere
+
+SMALL = {"n_init": 10, "repartition_every": 10, "leaf_size": 8}
+
+
+@pytest.mark.parametrize("opts", [
+    {},
+    {"node_value": "mean"},
+    {"latent": "x"},
+    {"descend": False},
+    {"cp": 0.0},
+    {"ucb": "log"},
+    {"persist": False},
+    {"sampler": "uniform"},
+    {"latent": "pca", "latent_dim": 2},
+    {"normalize": False, "cp": 1.0},
+    {"standardize": False},
+    {"tree_max_samples": 40},
+])
+def test_ablation_configs_run_and_improve(opts):
+    res = lap3.minimize(sphere, (-5, 5), 150, method="lap3", seed=0, dim=4, vectorized=True,
+                        **SMALL, **opts)
+    assert res.nfev == 150
+    assert res.fun < np.min(sphere(Space.box(-5, 5, dim=4).sample_init(
+        np.random.default_rng(0), 10)))
+
+
+def test_partitions_on_features_when_given():
+    def f(X):
+        return sphere(X), np.c_[np.sin(X[:, :1]), X[:, 1:2] ** 2]
+
+    opt = make_optimizer("lap3", Space.box(-3, 3, dim=3), seed=1, **SMALL)
+    for _ in range(40):
+        X = opt.ask(1)
+        v, F = f(X)
+        opt.tell(X, v, F)
+    assert opt.tree is not None and opt.tree.Z.shape[1] == 2  # latent = the features
+    with pytest.raises(ValueError, match="features"):
+        X = opt.ask(1)
+        opt.tell(X, sphere(X))  # features must come with every batch
+
+
+def test_restrict_to_region_keeps_candidates_inside_leaf():
+    opt = make_optimizer("lamcts", Space.box(-5, 5, dim=2), seed=3, **SMALL)
+    inside = []
+    for _ in range(60):
+        X = opt.ask(1)
+        if opt.tree is not None and opt.last_path:
+            leaf = opt.last_path[-1]
+            inside.append(bool(opt.tree.contains(leaf, X)[0]))
+        opt.tell(X, ackley(X))
+    assert inside and np.mean(inside) > 0.9
+
+
+def test_restrict_to_region_with_feature_latent_is_a_clear_error():
+    opt = make_optimizer("lap3", Space.box(-1, 1, dim=2), seed=0, restrict_to_region=True,
+                         persist=False, latent="features", **SMALL)
+    with pytest.raises(ValueError, match="restrict_to_region"):
+        for _ in range(12):
+            X = opt.ask(1)
+            opt.tell(X, sphere(X), X * 2)
+    assert opt.n_told == 10  # the initial design went through; nothing was lost
+
+
+def test_unknown_and_bad_options_name_the_problem():
+    sp = Space.box(-1, 1, dim=2)
+    with pytest.raises(ValueError, match="unknown option"):
+        make_optimizer("lap3", sp, bogus=1)
+    with pytest.raises(ValueError, match="leaf_size"):
+        make_optimizer("lap3", sp, leaf_size=0)
+    with pytest.raises(ValueError, match="node_value"):
+        make_optimizer("lap3", sp, node_value="median")
+    with pytest.raises(ValueError, match="unknown optimiser"):
+        make_optimizer("nope", sp)
+
+
+def test_minimize_scalar_batched_and_executor_agree():
+    kw = dict(bounds=(-5, 5), dim=3, budget=60, method="lap3", seed=4, **SMALL)
+    a = lap3.minimize(lambda x: float(sphere(x)[0]), **kw)
+    b = lap3.minimize(sphere, vectorized=True, **kw)
+    with ThreadPoolExecutor(2) as ex:
+        c = lap3.minimize(lambda x: float(sphere(x)[0]), executor=ex, **kw)
+    assert a.fun == b.fun == c.fun
+    assert np.array_equal(a.history.X, c.history.X)
+
+
+def test_maximize_reports_in_reward_sign():
+    res = lap3.maximize(lambda X: -sphere(X), (-2, 2), 80, method="cmaes", seed=0, dim=2,
+                        vectorized=True)
+    assert res.fun <= 0 and res.fun == res.history.values.max()
+    assert np.all(np.diff(res.history.best_so_far) >= 0)
+
+
+def test_unbounded_space_with_prior():
+    res = lap3.minimize(lambda X: sphere(X - 3.0), x0=np.zeros(5), sigma0=2.0, budget=200,
+                        method="lap3", seed=0, vectorized=True, **SMALL)
+    assert res.fun < 5.0
+
+
+def test_objective_failure_keeps_results():
+    calls = {"n": 0}
+
+    def f(X):
+        calls["n"] += 1
+        if calls["n"] > 3:
+            raise RuntimeError("simulator crashed")
+        return sphere(X)
+
+    with pytest.raises(lap3.ObjectiveError) as ei:
+        lap3.minimize(f, (-1, 1), 100, method="random", seed=0, dim=2, vectorized=True,
+                      batch_size=5)
+    assert ei.value.result.nfev == 15
+
+
+@pytest.mark.parametrize("bad, match", [
+    (dict(budget=0), "budget"),
+    (dict(bounds=(1, -1)), "lower"),
+    (dict(bounds=[(0, 1), (0, np.nan)], dim=None), "finite"),
+    (dict(bounds=None), "bounds"),
+    (dict(batch_size=0), "batch_size"),
+])
+def test_minimize_bad_input(bad, match):
+    kw = dict(bounds=(-1, 1), dim=2, budget=10, method="random", seed=0, vectorized=True)
+    kw.update(bad)
+    with pytest.raises(ValueError, match=match):
+        lap3.minimize(sphere, **kw)
+
+
+def test_objective_wrong_shape_is_reported():
+    with pytest.raises(lap3.ObjectiveError, match="expected 4 values"):
+        lap3.minimize(lambda X: np.zeros(3), (-1, 1), 10, method="random", seed=0, dim=2,
+                      vectorized=True, batch_size=4)
