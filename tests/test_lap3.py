@@ -141,3 +141,13 @@ def test_objective_wrong_shape_is_reported():
     with pytest.raises(lap3.ObjectiveError, match="expected 4 values"):
         lap3.minimize(lambda X: np.zeros(3), (-1, 1), 10, method="random", seed=0, dim=2,
                       vectorized=True, batch_size=4)
+
+
+def test_exploration_does_not_thrash_cma_runs():
+    """Visits to leaves without a run use one-shot warm-start draws; runs are created rarely."""
+    opt = make_optimizer("lap3", Space.box(-5, 10, dim=5), seed=0, cp=0.2)
+    for _ in range(600):
+        X = opt.ask(1)
+        opt.tell(X, ackley(X))
+    assert 1 <= opt.sampler._next_id <= 15
+    assert len(opt.sampler.streams) <= opt.config.max_streams

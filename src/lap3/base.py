@@ -309,7 +309,8 @@ def get_optimizer_class(method: str) -> type[Optimizer]:
 
     key = method.lower().replace("_", "-")
     if key not in _REGISTRY:
-        raise ValueError(f"method: unknown optimiser {method!r}; choose from {', '.join(available_methods())}")
+        choices = ", ".join(available_methods())
+        raise ValueError(f"method: unknown optimiser {method!r}; choose from {choices}")
     return _REGISTRY[key]
 
 

@@ -34,6 +34,7 @@ class LeafContext:
         utility: Their utilities (higher is better), shape (m,).
         region: Tests whether candidate points lie in the leaf's region, or None when the
             latent is not computable from x (LaP3 on rollout features).
+        holds_best: Whether the leaf held the best sample when the tree was built.
     """
 
     key: tuple[int, ...]
@@ -42,6 +43,7 @@ class LeafContext:
     X: FloatArray
     utility: FloatArray
     region: RegionTest | None
+    holds_best: bool = False
 
 
 class InnerSampler(Protocol):
@@ -121,7 +123,10 @@ class CMAESSampler:
     - ``persist=True`` (lap3's default): the CMA-ES run started in a leaf is kept and continued
       whenever the walk returns to that leaf; after a rebuild a run follows its best sample into
       whichever new leaf holds it. Step size and covariance adaptation then survive rebuilds
-      instead of restarting every ``repartition_every`` evaluations.
+      instead of restarting every ``repartition_every`` evaluations. A new run is started only
+      in the leaf holding the best sample (or when none is alive); exploratory visits to other
+      leaves draw from the warm-start Gaussian as in the authors' mode, so that exploration
+      does not thrash the pool of runs.
 
     Args:
         space: The search space.
@@ -133,11 +138,14 @@ class CMAESSampler:
         persist: See above.
         max_streams: Most CMA-ES runs kept alive at once (worst dropped first).
         region_tries: Rejection rounds before giving up on the region.
+        first_from_prior: Start the first persistent run at the space's x0 with its sigma0
+            (where a plain CMA-ES starts) instead of from the leaf's best samples.
     """
 
     def __init__(self, space: Space, rng: np.random.Generator, popsize: int | None = None,
                  top_k: int = 20, sigma_mult: float = 1.0, sigma_min: float = 0.0,
-                 persist: bool = True, max_streams: int = 8, region_tries: int = 16) -> None:
+                 persist: bool = True, max_streams: int = 8, region_tries: int = 16,
+                 first_from_prior: bool = False) -> None:
         self.space = space
         self.rng = rng
         self.popsize = popsize
@@ -147,6 +155,7 @@ class CMAESSampler:
         self.persist = persist
         self.max_streams = max_streams
         self.region_tries = region_tries
+        self.first_from_prior = first_from_prior
         self.streams: dict[int, _Stream] = {}
         self._leaf_stream: dict[tuple[int, ...], int] = {}
         self._next_id = 0
@@ -159,21 +168,24 @@ class CMAESSampler:
 
     def propose(self, ctx: LeafContext, n: int) -> tuple[FloatArray, list[Any]]:
         """Candidates for the selected leaf."""
-        if not self.persist:
+        sid: int | None = None
+        if self.persist:
+            sid = self._leaf_stream.get(ctx.key)
+            if sid is None or sid not in self.streams or self.streams[sid].cma.stopped():
+                sid = self._match_or_create(ctx)
+                if sid is not None:
+                    self._leaf_stream[ctx.key] = sid
+        if sid is None:
             mean, sigma = warm_start(ctx.X, ctx.utility, self.top_k, self.sigma_mult,
                                      self.sigma_min, self.space.sigma0)
             X = _in_region(ctx.region, self.space, ctx.X, n,
                            lambda m: mean + sigma * self.rng.standard_normal((m, self.space.dim)),
                            self.region_tries)
             return X, [None] * n
-        sid = self._leaf_stream.get(ctx.key)
-        if sid is None or sid not in self.streams or self.streams[sid].cma.stopped():
-            sid = self._match_or_create(ctx)
-            self._leaf_stream[ctx.key] = sid
         X, ids = self.streams[sid].cma.ask(n)
         return X, [(sid, i) for i in ids]
 
-    def _match_or_create(self, ctx: LeafContext) -> int:
+    def _match_or_create(self, ctx: LeafContext) -> int | None:
         for dead in [k for k, s in self.streams.items() if s.cma.stopped()]:
             del self.streams[dead]
         if self.streams:
@@ -183,8 +195,14 @@ class CMAESSampler:
             if here.any():
                 cand = sids[here]
                 return int(min(cand, key=lambda k: (self.streams[int(k)].best_value, int(k))))
-        mean, sigma = warm_start(ctx.X, ctx.utility, self.top_k, self.sigma_mult,
-                                 self.sigma_min, self.space.sigma0)
+        if self.streams and not ctx.holds_best:
+            return None
+        if self.first_from_prior and self._next_id == 0:
+            # The first run starts where a plain CMA-ES would: the prior mean and step size.
+            mean, sigma = self.space.x0, self.space.sigma0 * self.sigma_mult
+        else:
+            mean, sigma = warm_start(ctx.X, ctx.utility, self.top_k, self.sigma_mult,
+                                     self.sigma_min, self.space.sigma0)
         best_local = int(np.argmax(ctx.utility))
         cma = CMAStream(mean, sigma, self.rng, self.space, popsize=self.popsize)
         sid = self._next_id

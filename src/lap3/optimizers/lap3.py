@@ -30,7 +30,7 @@ from lap3.samplers import CMAESSampler, InnerSampler, LeafContext, UniformSample
 from lap3.space import FloatArray
 
 # Child-stream keys (see Optimizer.child_rng).
-_RNG_SELECT, _RNG_SAMPLER, _RNG_INIT = 1, 2, 3
+_RNG_SELECT, _RNG_SAMPLER, _RNG_INIT = 11, 12, 13  # distinct from the baselines
 _RNG_TREE_SUBSET = 1000  # + epoch
 
 
@@ -66,6 +66,8 @@ class LaP3Config:
         sigma_mult: Warm-start step-size multiplier.
         sigma_min: Warm-start step-size floor (authors: 1 on their unbounded tasks).
         max_streams: CMA-ES runs kept alive at once.
+        first_from_prior: Start the first CMA-ES run at the space's x0/sigma0, as a plain
+            CMA-ES would (False: from the best leaf's samples, as the authors).
         restrict_to_region: Reject candidates outside the leaf's region (LaMCTS); needs a
             latent computable from x.
         max_depth: Depth limit of the tree.
@@ -77,9 +79,9 @@ class LaP3Config:
     n_init: int = 50
     leaf_size: int = 20
     repartition_every: int = 50
-    repartition_growth: float = 0.0
-    cp: float = 0.05
-    ucb: str = "sqrt"
+    repartition_growth: float = 0.05
+    cp: float = 0.01
+    ucb: str = "log"
     node_value: str = "max"
     normalize: bool = True
     descend: bool = True
@@ -97,6 +99,7 @@ class LaP3Config:
     sigma_mult: float = 1.0
     sigma_min: float = 0.0
     max_streams: int = 8
+    first_from_prior: bool = False
     restrict_to_region: bool = False
     max_depth: int = 64
     tree_max_samples: int = 2000
@@ -153,7 +156,8 @@ class LaP3(Optimizer):
         if c.sampler == "cmaes":
             self.sampler = CMAESSampler(self.space, srng, popsize=c.popsize, top_k=c.top_k,
                                         sigma_mult=c.sigma_mult, sigma_min=c.sigma_min,
-                                        persist=c.persist, max_streams=c.max_streams)
+                                        persist=c.persist, max_streams=c.max_streams,
+                                        first_from_prior=c.first_from_prior)
         else:
             self.sampler = UniformSampler(self.space, srng)
         self._init_X = self.space.sample_init(self.child_rng(_RNG_INIT), c.n_init)
@@ -167,6 +171,7 @@ class LaP3(Optimizer):
                                   svm_max_samples=c.svm_max_samples)
         self._ticket_info: dict[int, tuple[int, list[Node], Any]] = {}
         self._tree_rows = np.zeros(0, dtype=np.intp)  # store row of each tree sample
+        self._tree_best = -np.inf
         self.last_path: list[Node] = []
 
     # -- tree ------------------------------------------------------------------------------
@@ -198,6 +203,7 @@ class LaP3(Optimizer):
         self.tree = PartitionTree(Z, -values[rows], c.leaf_size, self._split,
                                   self._entropy, self._epoch, c.max_depth)
         self._tree_rows = rows
+        self._tree_best = float(self.tree.utility.max())
         self.latent_map = latent
         self._n_at_build = self.n_told
         self.sampler.on_rebuild()
@@ -236,10 +242,12 @@ class LaP3(Optimizer):
                 self.last_path = path
                 leaf = path[-1]
                 rows = self._tree_rows[leaf.indices]
+                ctx_best = float(self.tree.utility[leaf.indices].max())
                 ctx = LeafContext(key=leaf.path, epoch=self._epoch, indices=rows,
                                   X=self.store.X[rows],
                                   utility=self.tree.utility[leaf.indices],
-                                  region=self._region_test(path))
+                                  region=self._region_test(path),
+                                  holds_best=bool(ctx_best >= self._tree_best))
                 Xs, tokens = self.sampler.propose(ctx, n - k)  # step 4
                 for j, tok in enumerate(tokens):
                     self._ticket_info[int(tickets[k + j])] = (self._epoch, path, tok)

@@ -1,0 +1,312 @@
+"""The ``lap3`` command line: ``minimize``, ``bench``, ``report`` and ``list``.
+
+User errors (unknown names, bad values) print one line ``lap3: error: ...`` and exit with 2;
+failed benchmark trials exit with 1; an interrupted run exits with 130 (its finished trials are
+stored, so rerunning the command resumes it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, NoReturn
+
+import numpy as np
+
+import lap3
+from lap3.base import available_methods, make_optimizer
+from lap3.minimize import ObjectiveError, minimize
+from lap3.runner.execute import run_experiment
+from lap3.runner.experiments import (
+    available_experiments,
+    available_tasks,
+    get_experiment,
+    make_objective,
+)
+from lap3.runner.report import MissingDependencyError, format_table, write_csv, write_plots
+from lap3.runner.store import DEFAULT_DB, ResultStore
+
+EPILOG = f"""\
+examples:
+  lap3 list                                     what methods, tasks and experiments exist
+  lap3 minimize ackley --dim 20 --budget 1000 --method random --seed 0
+  lap3 minimize levy --method lap3 -o cp=1.5 -o leaf_size=20
+  lap3 bench synthetic-small --methods random --workers 2
+  lap3 bench synthetic --trials 10              the appendix table 4 grid (long)
+  lap3 report synthetic --csv trials.csv        table + PNG plots in lap3_out/synthetic/
+
+Results are stored per trial in an SQLite file (default ./{DEFAULT_DB}); an interrupted
+`lap3 bench` resumes where it stopped when run again with the same --db.
+"""
+
+
+class UsageError(Exception):
+    """A mistake in the command line; printed as one line, exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:
+        raise UsageError(message)
+
+
+def _positive_int(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1 or str(n) != text.strip().lstrip("+"):
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return n
+
+
+def _nonnegative_int(text: str) -> int:
+    if not text.strip().isdigit():
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}")
+    return int(text)
+
+
+def _name_list(text: str) -> list[str]:
+    names = [t.strip() for t in text.split(",") if t.strip()]
+    if not names:
+        raise argparse.ArgumentTypeError(f"expected comma-separated names, got {text!r}")
+    return names
+
+
+_KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
+
+
+def parse_option(text: str) -> tuple[str, Any]:
+    """``key=value`` with the value read as a JSON literal when possible (``cp=1.5``,
+    ``use_x=true``, ``sizes=[1,2]``), else kept as a string (``kernel=rbf``)."""
+    key, sep, raw = text.partition("=")
+    key = key.strip()
+    if not sep or not _KEY.match(key):
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE (e.g. cp=1.5), got {text!r}")
+    try:
+        value: Any = json.loads(raw)
+    except ValueError:
+        value = raw
+    return key, value
+
+
+def _options(pairs: Sequence[tuple[str, Any]] | None) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in pairs or ():
+        if k in out:
+            raise UsageError(f"argument -o/--option: {k!r} given twice")
+        out[k] = v
+    return out
+
+
+def _progress_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                   help="show a progress bar (default: when stderr is a terminal)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``lap3`` command."""
+    fmt = argparse.RawDescriptionHelpFormatter
+    parser = _Parser(
+        prog="lap3", formatter_class=fmt, epilog=EPILOG,
+        description="LaP3 (latent space partitions for path planning) and baselines: run one "
+                    "optimisation, or the paper's benchmark tables.")
+    parser.add_argument("--version", action="version", version=f"lap3 {lap3.__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    p = sub.add_parser("minimize", formatter_class=fmt, help="minimise one task with one method",
+                       description="Minimise a task with a fixed budget of evaluations and "
+                                   "print the best value, its regret, nfev and wall time.",
+                       epilog="example:\n  lap3 minimize ackley --dim 20 --budget 1000 "
+                              "--method random --seed 0")
+    p.add_argument("task", metavar="TASK", help="task name (see `lap3 list`), e.g. ackley")
+    p.add_argument("--dim", type=_positive_int, default=20, help="dimension (default 20)")
+    p.add_argument("--budget", type=_positive_int, default=1000,
+                   help="number of evaluations (default 1000)")
+    p.add_argument("--method", default="lap3", help="optimiser name (default lap3)")
+    p.add_argument("--seed", type=_nonnegative_int, default=0, help="random seed (default 0)")
+    p.add_argument("-o", "--option", type=parse_option, action="append", metavar="KEY=VALUE",
+                   help="method option, repeatable; values are JSON literals or strings")
+    _progress_arg(p)
+    p.set_defaults(func=cmd_minimize)
+
+    p = sub.add_parser("bench", formatter_class=fmt, help="run a registered experiment",
+                       description="Run every trial of an experiment not yet in the results "
+                                   "database, in parallel, then print its table.",
+                       epilog="example:\n  lap3 bench synthetic-small --methods random "
+                              "--trials 3 --workers 2")
+    p.add_argument("experiment", metavar="EXPERIMENT", help="experiment name (see `lap3 list`)")
+    p.add_argument("--trials", type=_positive_int, default=None,
+                   help="seeded trials per cell (default: the experiment's own)")
+    p.add_argument("--workers", type=_positive_int, default=None,
+                   help="worker processes (default: the number of CPUs; 1 runs in-process)")
+    p.add_argument("--db", default=DEFAULT_DB, help=f"results database (default ./{DEFAULT_DB})")
+    p.add_argument("--methods", type=_name_list, default=None, metavar="A,B",
+                   help="run only these methods (names or row labels)")
+    p.add_argument("--tasks", type=_name_list, default=None, metavar="A,B",
+                   help="run only these tasks (names like ackley, or columns like Ackley-20D)")
+    _progress_arg(p)
+    p.set_defaults(func=cmd_bench)
+
+    p = sub.add_parser("report", formatter_class=fmt, help="print an experiment's table, plot",
+                       description="Print the paper-style table of stored results and write "
+                                   "best-so-far plots (PNG) and optionally a CSV of trials.",
+                       epilog="example:\n  lap3 report synthetic --csv synthetic.csv")
+    p.add_argument("experiment", metavar="EXPERIMENT", help="experiment name (see `lap3 list`)")
+    p.add_argument("--db", default=DEFAULT_DB, help=f"results database (default ./{DEFAULT_DB})")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="folder for the plots (default lap3_out/EXPERIMENT/)")
+    p.add_argument("--no-plots", action="store_true", help="do not write plots")
+    p.add_argument("--csv", default=None, metavar="FILE", help="also export one line per trial")
+    p.set_defaults(func=cmd_report)
+
+    p = sub.add_parser("list", help="list methods, tasks and experiments",
+                       description="List the registered methods, tasks and experiments.")
+    p.set_defaults(func=cmd_list)
+    return parser
+
+
+def _show_progress(flag: bool | None) -> bool:
+    return sys.stderr.isatty() if flag is None else flag
+
+
+def cmd_minimize(args: argparse.Namespace) -> int:
+    """``lap3 minimize``."""
+    options = _options(args.option)
+    try:
+        task = make_objective(args.task, dim=args.dim)
+        opt = make_optimizer(args.method, task.space, seed=args.seed, **options)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from exc
+    try:
+        res = minimize(task, task.space, args.budget, method=opt,
+                       vectorized=bool(getattr(task, "vectorized", True)),
+                       progress=_show_progress(args.progress))
+    except ObjectiveError as exc:
+        print(f"lap3: error: {exc}", file=sys.stderr)
+        return 1
+    optimum = getattr(task, "optimum", None)
+    print(f"task        {args.task} (dim {task.space.dim})")
+    print(f"method      {opt.name}, seed {args.seed}" + (f", options {options}" if options else ""))
+    print(f"best value  {res.fun:.6g}")
+    if optimum is not None:
+        print(f"regret      {res.fun - optimum:.6g}")
+    print(f"nfev        {res.nfev}")
+    print(f"wall time   {res.wall_time:.3f} s")
+    if res.x is not None:
+        x = np.array2string(np.asarray(res.x), precision=4, threshold=12, separator=", ")
+        print(f"best x      {x}")
+    return 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    """``lap3 bench``."""
+    try:
+        exp = get_experiment(args.experiment).select(args.methods, args.tasks)
+        store = ResultStore(args.db)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from exc
+    with store:
+        n = args.trials or exp.trials
+        workers = args.workers or os.cpu_count() or 1
+        print(f"lap3: {exp.name}: {len(exp.settings)} cells x {n} trials, {workers} worker(s), "
+              f"results in {args.db}", file=sys.stderr)
+        try:
+            summary = run_experiment(exp, store, trials=args.trials, workers=workers,
+                                     progress=_show_progress(args.progress))
+        except ValueError as exc:  # validation happens before any trial runs
+            raise UsageError(str(exc)) from exc
+        except KeyboardInterrupt:
+            print(f"lap3: interrupted; finished trials are stored in {args.db}, run the same "
+                  "command again to resume", file=sys.stderr)
+            return 130
+        if summary.skipped:
+            print(f"lap3: {summary.skipped} of {summary.total} trials were already stored",
+                  file=sys.stderr)
+        print(format_table(exp, store))
+    if summary.failures:
+        print(f"lap3: error: {len(summary.failures)} of {summary.total} trials failed (the "
+              "others are stored; run the same command again to retry them):", file=sys.stderr)
+        for f in summary.failures:
+            print(f"  {f.describe()}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    """``lap3 report``."""
+    try:
+        exp = get_experiment(args.experiment)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from exc
+    if not Path(args.db).exists():
+        raise UsageError(f"no results database at {args.db}; run `lap3 bench {exp.name}` "
+                         "first or pass --db")
+    try:
+        store = ResultStore(args.db)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from exc
+    with store:
+        print(format_table(exp, store))
+        if args.csv:
+            k = write_csv(exp, store, args.csv)
+            print(f"wrote {k} trials to {args.csv}")
+        if not args.no_plots:
+            out = Path(args.out) if args.out else Path("lap3_out") / exp.name
+            try:
+                paths = write_plots(exp, store, out)
+            except MissingDependencyError as exc:
+                print(f"lap3: error: {exc}", file=sys.stderr)
+                return 1
+            for path in paths:
+                print(f"wrote {path}")
+    return 0
+
+
+def cmd_list(args: argparse.Namespace) -> int:
+    """``lap3 list``."""
+    methods = available_methods()
+    print("methods:")
+    print(f"  {', '.join(methods)}")
+    print("tasks:")
+    for fam, names in available_tasks().items():
+        print(f"  {fam}: {', '.join(names) or '(unavailable: missing dependencies)'}")
+    print("experiments:")
+    names = available_experiments()
+    width = max(map(len, names), default=0)
+    for name in names:
+        exp = get_experiment(name)
+        missing = sorted({s.method for s in exp.settings} - set(methods))
+        note = f" [not yet registered: {', '.join(missing)}]" if missing else ""
+        print(f"  {name.ljust(width)}  {exp.description}; {len(exp.rows)} methods x "
+              f"{len(exp.columns)} tasks{note}")
+    return 0
+
+
+def _one_line(msg: str) -> str:
+    return " ".join(msg.split())
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``lap3`` command line; returns the exit status."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        if args.command is None:
+            parser.print_help()
+            return 2
+        code: int = args.func(args)
+        return code
+    except UsageError as exc:
+        print(f"lap3: error: {_one_line(str(exc))}", file=sys.stderr)
+        return 2
+    except SystemExit as exc:  # --help, --version
+        return exc.code if isinstance(exc.code, int) else 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,59 @@
+"""The experiment runner: registered experiments, a SQLite results store, a parallel executor,
+and the paper-style report (``lap3 bench``, ``lap3 report``).
+
+Example::
+
+    from lap3.runner import ResultStore, get_experiment, run_experiment, format_table
+
+    exp = get_experiment("synthetic-small").select(methods=["random"])
+    with ResultStore("results.sqlite") as store:
+        run_experiment(exp, store, workers=2)
+        print(format_table(exp, store))
+"""
+
+from lap3.runner.execute import Failure, Job, RunSummary, TrialOutcome, run_experiment, run_trial
+from lap3.runner.experiments import (
+    Experiment,
+    Reference,
+    Setting,
+    available_experiments,
+    available_tasks,
+    get_experiment,
+    make_objective,
+    register_experiment,
+    register_task_family,
+)
+from lap3.runner.report import (
+    MissingDependencyError,
+    format_table,
+    summarize,
+    write_csv,
+    write_plots,
+)
+from lap3.runner.store import DEFAULT_DB, ResultStore, TrialRecord
+
+__all__ = [
+    "DEFAULT_DB",
+    "Experiment",
+    "Failure",
+    "Job",
+    "MissingDependencyError",
+    "Reference",
+    "ResultStore",
+    "RunSummary",
+    "Setting",
+    "TrialOutcome",
+    "TrialRecord",
+    "available_experiments",
+    "available_tasks",
+    "format_table",
+    "get_experiment",
+    "make_objective",
+    "register_experiment",
+    "register_task_family",
+    "run_experiment",
+    "run_trial",
+    "summarize",
+    "write_csv",
+    "write_plots",
+]

@@ -1,0 +1,362 @@
+"""Registered experiments (one per appendix table) and the task factory they draw on.
+
+An :class:`Experiment` is a grid of :class:`Setting` s (task x method x budget), each run for a
+number of seeded trials by :mod:`lap3.runner.execute` and printed by :mod:`lap3.runner.report`
+as the paper's table: one row per method, one column per task.
+
+Tasks are built by :func:`make_objective` through a table of *task families*, so later task
+families (navigation, MiniGrid, ...) plug in with :func:`register_task_family` without touching
+the runner.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+from lap3.space import Space
+
+OptionItems = tuple[tuple[str, Any], ...]
+
+
+class Objective(Protocol):
+    """What the runner needs from a task: a vectorised objective, its space and optimum."""
+
+    @property
+    def space(self) -> Space:
+        """The search space."""
+
+    @property
+    def optimum(self) -> float | None:
+        """The minimum value (for regret), or None when unknown."""
+
+    def __call__(self, X: Any) -> Any:
+        """Values of a batch ``X`` of shape (n, D), shape (n,)."""
+
+
+def _freeze(items: Mapping[str, Any] | Iterable[tuple[str, Any]] | None, what: str) -> OptionItems:
+    """Sorted ``((key, value), ...)`` of JSON-serialisable values (a hashable mapping)."""
+    pairs = dict(items or {})
+    for k, v in pairs.items():
+        if not isinstance(k, str):
+            raise TypeError(f"{what}: keys must be strings, got {k!r}")
+        try:
+            json.dumps(v)
+        except (TypeError, ValueError) as exc:
+            raise TypeError(f"{what}: value of {k!r} is not JSON-serialisable: {v!r}") from exc
+    return tuple(sorted((k, _hashable(v)) for k, v in pairs.items()))
+
+
+def _hashable(v: Any) -> Any:
+    """Lists become tuples so a setting can be hashed (JSON writes both as arrays)."""
+    if isinstance(v, list | tuple):
+        return tuple(_hashable(x) for x in v)
+    if isinstance(v, dict):
+        raise TypeError(f"options: nested mappings are not supported, got {v!r}")
+    return v
+
+
+@dataclass(frozen=True)
+class Setting:
+    """One cell of an experiment's table: a method with a budget on a task.
+
+    Attributes:
+        task: Task name, resolved by :func:`make_objective` (e.g. ``"ackley"``).
+        task_kwargs: Arguments of the task factory, e.g. ``(("dim", 20),)``.
+        method: Registered optimiser name (see :func:`lap3.available_methods`).
+        options: Method options as sorted ``(key, value)`` pairs (JSON values).
+        budget: Evaluations per trial.
+        row: Table row label (the method as the paper names it, e.g. ``"LaP3"``).
+        column: Table column label (the task, e.g. ``"Ackley-20D"``).
+    """
+
+    task: str
+    task_kwargs: OptionItems
+    method: str
+    options: OptionItems
+    budget: int
+    row: str
+    column: str
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "task_kwargs", _freeze(self.task_kwargs, "task_kwargs"))
+        object.__setattr__(self, "options", _freeze(self.options, "options"))
+        if isinstance(self.budget, bool) or not isinstance(self.budget, int) or self.budget < 1:
+            raise ValueError(f"budget: expected a positive integer, got {self.budget!r}")
+
+    @property
+    def config(self) -> dict[str, Any]:
+        """JSON-safe description of what is run (everything but the labels and the seed)."""
+        return {
+            "task": self.task,
+            "task_kwargs": dict(self.task_kwargs),
+            "method": self.method,
+            "options": dict(self.options),
+            "budget": self.budget,
+        }
+
+    @property
+    def key(self) -> str:
+        """Stable identity of the setting in the results store (canonical JSON of
+        :attr:`config`): relabelling a row keeps its results, changing an option does not."""
+        return json.dumps(self.config, sort_keys=True, separators=(",", ":"))
+
+
+@dataclass(frozen=True)
+class Reference:
+    """A value reported in the paper for one table cell (mean ± standard error)."""
+
+    row: str
+    column: str
+    mean: float
+    se: float
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """A registered experiment: settings x seeded trials, printed as one table.
+
+    Attributes:
+        name: Registry name (``lap3 bench NAME``).
+        description: One line for ``lap3 list``.
+        settings: The table cells, in row-major display order.
+        trials: Default number of seeded trials per setting (seeds 0..trials-1).
+        reference: The paper's values, printed beside ours.
+        source: Where the reference values come from (e.g. ``"appendix, table 4"``).
+    """
+
+    name: str
+    description: str
+    settings: tuple[Setting, ...]
+    trials: int = 10
+    reference: tuple[Reference, ...] = field(default=())
+    source: str = ""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "settings", tuple(self.settings))
+        object.__setattr__(self, "reference", tuple(self.reference))
+        keys = [(s.row, s.column) for s in self.settings]
+        if len(set(keys)) != len(keys):
+            raise ValueError(f"experiment {self.name!r}: two settings share a (row, column) cell")
+        if len({s.key for s in self.settings}) != len(self.settings):
+            raise ValueError(f"experiment {self.name!r}: two settings run the same configuration")
+        if self.trials < 1:
+            raise ValueError(f"trials: expected a positive integer, got {self.trials!r}")
+
+    @property
+    def rows(self) -> list[str]:
+        """Row labels in display order."""
+        return list(dict.fromkeys(s.row for s in self.settings))
+
+    @property
+    def columns(self) -> list[str]:
+        """Column labels in display order."""
+        return list(dict.fromkeys(s.column for s in self.settings))
+
+    def setting(self, row: str, column: str) -> Setting | None:
+        """The setting of a cell, or None when the cell is empty."""
+        for s in self.settings:
+            if s.row == row and s.column == column:
+                return s
+        return None
+
+    def reference_for(self, row: str, column: str) -> Reference | None:
+        """The paper's value for a cell, if recorded."""
+        for r in self.reference:
+            if r.row == row and r.column == column:
+                return r
+        return None
+
+    def select(self, methods: Sequence[str] | None = None,
+               tasks: Sequence[str] | None = None) -> Experiment:
+        """A copy restricted to some methods and tasks.
+
+        Args:
+            methods: Method names or row labels (case-insensitive); None keeps all.
+            tasks: Task names or column labels (case-insensitive); None keeps all.
+
+        Raises:
+            ValueError: naming a filter value that matches nothing, with the choices.
+        """
+        settings = list(self.settings)
+        for what, wanted, fields in (("methods", methods, ("method", "row")),
+                                     ("tasks", tasks, ("task", "column"))):
+            if not wanted:
+                continue
+            names = {getattr(s, f).lower() for s in self.settings for f in fields}
+            unknown = [w for w in wanted if w.lower() not in names]
+            if unknown:
+                choices = ", ".join(sorted({getattr(s, fields[0]) for s in self.settings}))
+                raise ValueError(f"{what}: {', '.join(map(repr, unknown))} not in experiment "
+                                 f"{self.name!r}; choose from {choices}")
+            low = {w.lower() for w in wanted}
+            settings = [s for s in settings if any(getattr(s, f).lower() in low for f in fields)]
+        return dataclasses.replace(self, settings=tuple(settings))
+
+
+# -- task families ---------------------------------------------------------------------------
+@dataclass(frozen=True)
+class TaskFamily:
+    """A source of tasks: ``names()`` lists them, ``make(name, **kwargs)`` builds one."""
+
+    names: Callable[[], list[str]]
+    make: Callable[..., Objective]
+
+
+def _synthetic_names() -> list[str]:
+    from lap3.tasks.synthetic import available_tasks
+
+    return list(available_tasks())
+
+
+def _synthetic_make(name: str, **kwargs: Any) -> Objective:
+    from lap3.tasks.synthetic import get_task
+
+    task: Objective = get_task(name, **kwargs)
+    return task
+
+
+TASK_FAMILIES: dict[str, TaskFamily] = {"synthetic": TaskFamily(_synthetic_names, _synthetic_make)}
+
+
+def register_task_family(name: str, names: Callable[[], list[str]],
+                         make: Callable[..., Objective]) -> None:
+    """Make the tasks of a family available to :func:`make_objective` and experiments.
+
+    ``make`` must be a module-level function: worker processes re-import its module.
+    """
+    TASK_FAMILIES[name] = TaskFamily(names, make)
+
+
+def _family_names(fam: TaskFamily) -> list[str]:
+    try:
+        return fam.names()
+    except ImportError:  # a family whose optional dependencies are missing
+        return []
+
+
+def available_tasks() -> dict[str, list[str]]:
+    """Task names by family, e.g. ``{"synthetic": ["ackley", ...]}``."""
+    return {f: sorted(_family_names(fam)) for f, fam in TASK_FAMILIES.items()}
+
+
+def task_family(task_name: str) -> TaskFamily:
+    """The family that provides ``task_name``.
+
+    Raises:
+        ValueError: for an unknown task, listing the known ones.
+    """
+    for fam in TASK_FAMILIES.values():
+        if task_name in _family_names(fam):
+            return fam
+    known = sorted(n for names in available_tasks().values() for n in names)
+    raise ValueError(f"task: unknown task {task_name!r}; "
+                     f"choose from {', '.join(known) or '(none)'}")
+
+
+def make_objective(task_name: str, **kwargs: Any) -> Objective:
+    """Build a task by name, e.g. ``make_objective("ackley", dim=20)``.
+
+    Raises:
+        ValueError: for an unknown task or bad task arguments.
+    """
+    fam = task_family(task_name)
+    try:
+        return fam.make(task_name, **kwargs)
+    except TypeError as exc:
+        raise ValueError(f"task {task_name!r}: bad arguments {kwargs}: {exc}") from exc
+
+
+# -- experiment registry ---------------------------------------------------------------------
+_EXPERIMENTS: dict[str, Experiment] = {}
+
+
+def register_experiment(exp: Experiment, *, replace: bool = False) -> Experiment:
+    """Add an experiment to the registry (``replace=True`` to redefine a name)."""
+    if exp.name in _EXPERIMENTS and not replace:
+        raise ValueError(f"experiment {exp.name!r} is already registered")
+    _EXPERIMENTS[exp.name] = exp
+    return exp
+
+
+def get_experiment(name: str) -> Experiment:
+    """A registered experiment by name.
+
+    Raises:
+        ValueError: for an unknown name, listing the choices.
+    """
+    if name not in _EXPERIMENTS:
+        raise ValueError(f"experiment: unknown experiment {name!r}; choose from "
+                         f"{', '.join(available_experiments())}")
+    return _EXPERIMENTS[name]
+
+
+def available_experiments() -> list[str]:
+    """Names of all registered experiments."""
+    return sorted(_EXPERIMENTS)
+
+
+def grid(methods: Sequence[tuple[str, str, Mapping[str, Any]]],
+         columns: Sequence[tuple[str, str, Mapping[str, Any], int]]) -> tuple[Setting, ...]:
+    """Settings of a full table.
+
+    Args:
+        methods: ``(row label, method, options)`` per row.
+        columns: ``(column label, task, task kwargs, budget)`` per column.
+    """
+    return tuple(
+        Setting(task, tuple(kw.items()), method, tuple(opts.items()), budget, row, col)
+        for row, method, opts in methods
+        for col, task, kw, budget in columns
+    )
+
+
+# Row labels as the paper writes them; rows in the paper's order.
+PAPER_METHODS: tuple[tuple[str, str, Mapping[str, Any]], ...] = (
+    ("LaP3", "lap3", {}),
+    ("LaMCTS", "lamcts", {}),
+    ("CMA-ES", "cmaes", {}),
+    ("CEM", "cem", {}),
+    ("RS", "random", {}),
+    ("VOO", "voo", {}),
+)
+
+
+def _ref(row: str, columns: Sequence[str], values: Sequence[tuple[float, float]]
+         ) -> list[Reference]:
+    return [Reference(row, c, m, s) for c, (m, s) in zip(columns, values, strict=True)]
+
+
+_T4_COLS = ("Ackley-20D", "Levy-20D", "Ackley-100D", "Levy-100D")
+
+register_experiment(Experiment(
+    name="synthetic",
+    description="Synthetic functions, appendix table 4 (final regret, 10 trials)",
+    settings=grid(PAPER_METHODS, [
+        ("Ackley-20D", "ackley", {"dim": 20}, 1000),
+        ("Levy-20D", "levy", {"dim": 20}, 1000),
+        ("Ackley-100D", "ackley", {"dim": 100}, 10000),
+        ("Levy-100D", "levy", {"dim": 100}, 10000),
+        ("Rastrigin-20D", "rastrigin", {"dim": 20}, 1000),
+        ("Rosenbrock-20D", "rosenbrock", {"dim": 20}, 1000),
+    ]),
+    trials=10,
+    reference=tuple(
+        _ref("LaMCTS", _T4_COLS, [(0.48, 0.03), (0.51, 0.09), (0.65, 0.25), (14.24, 4.87)])
+        + _ref("LaP3", _T4_COLS, [(0.49, 0.04), (0.34, 0.07), (0.46, 0.15), (11.95, 3.56)])
+    ),
+    source="appendix, table 4",
+))
+
+register_experiment(Experiment(
+    name="synthetic-small",
+    description="Ackley and Levy in 10-D with 300 evaluations (a quick demo, 3 trials)",
+    settings=grid(PAPER_METHODS, [
+        ("Ackley-10D", "ackley", {"dim": 10}, 300),
+        ("Levy-10D", "levy", {"dim": 10}, 300),
+    ]),
+    trials=3,
+))

@@ -1,0 +1,247 @@
+"""The paper-style table, plots and CSV export of an experiment's stored trials.
+
+Cells are "mean ± s.e." of the final regret over trials (s.e. = std / sqrt(n), ddof=1), as in
+the appendix tables; the paper's values are printed under ours where recorded. Plots show the
+best-so-far regret against evaluations: the median over trials with the interquartile band.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import re
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lap3.runner.experiments import Experiment, Reference
+from lap3.runner.store import ResultStore, TrialRecord
+from lap3.space import FloatArray
+
+MISSING = "—"
+
+
+class MissingDependencyError(ImportError):
+    """An optional dependency (an extra of the lap3 package) is not installed."""
+
+
+@dataclass(frozen=True)
+class CellStats:
+    """Summary of one table cell over its stored trials."""
+
+    row: str
+    column: str
+    n: int
+    mean: float
+    se: float
+    median: float
+    median_wall_s: float
+
+
+def cell_records(experiment: Experiment, store: ResultStore,
+                 with_trace: bool = False) -> dict[tuple[str, str], list[TrialRecord]]:
+    """Stored trials per (row, column) of the experiment, matched by setting key."""
+    by_key: dict[str, list[TrialRecord]] = {}
+    for r in store.records(experiment.name, with_trace=with_trace):
+        by_key.setdefault(r.setting_key, []).append(r)
+    return {(s.row, s.column): by_key.get(s.key, []) for s in experiment.settings}
+
+
+def summarize(experiment: Experiment, store: ResultStore) -> dict[tuple[str, str], CellStats]:
+    """Statistics of every cell with at least one stored trial."""
+    out = {}
+    for (row, col), recs in cell_records(experiment, store).items():
+        scores = np.array([np.nan if r.score is None else r.score for r in recs], dtype=float)
+        if scores.size == 0:
+            continue
+        n = int(scores.size)
+        se = float(np.std(scores, ddof=1) / math.sqrt(n)) if n > 1 else math.nan
+        out[(row, col)] = CellStats(row, col, n, float(np.mean(scores)), se,
+                                    float(np.median(scores)),
+                                    float(np.median([r.wall_s for r in recs])))
+    return out
+
+
+def fmt(x: float, digits: int = 3) -> str:
+    """A number with ``digits`` significant digits (scientific when very large or small)."""
+    if math.isnan(x):
+        return "nan"
+    if math.isinf(x):
+        return "inf" if x > 0 else "-inf"
+    if x != 0 and (abs(x) >= 1e4 or abs(x) < 1e-3):
+        return f"{x:.{digits - 1}e}"
+    return f"{x:.{digits}g}"
+
+
+def _mean_se(mean: float, se: float) -> str:
+    """``mean ± s.e.`` (the s.e. to two digits; the mean alone from a single trial)."""
+    return f"{fmt(mean)} ± {fmt(se, 2)}" if not math.isnan(se) else fmt(mean)
+
+
+def _paper(ref: Reference | None) -> str:
+    """A reference value as the paper prints it."""
+    return "" if ref is None else f"{ref.mean:g} ± {ref.se:g}"
+
+
+def _render(header: list[str], lines: list[list[str]]) -> list[str]:
+    widths = [max(len(r[i]) for r in [header, *lines]) for i in range(len(header))]
+    def line(cells: list[str]) -> str:
+        first = cells[0].ljust(widths[0])
+        rest = [c.rjust(w) for c, w in zip(cells[1:], widths[1:], strict=True)]
+        return "  ".join([first, *rest]).rstrip()
+    rule = "-" * len(line(header))
+    return [line(header), rule, *(line(r) for r in lines)]
+
+
+def format_table(experiment: Experiment, store: ResultStore) -> str:
+    """The experiment's results as text: regret mean ± s.e. (with the paper's values), median
+    regret and median wall seconds per trial; rows are methods, columns tasks."""
+    stats = summarize(experiment, store)
+    rows, cols = experiment.rows, experiment.columns
+    counts = Counter(st.n for st in stats.values())
+    usual = counts.most_common(1)[0][0] if counts else experiment.trials
+    has_setting = {(s.row, s.column) for s in experiment.settings}
+
+    def cell(row: str, col: str, what: str) -> str:
+        if (row, col) not in has_setting:
+            return ""
+        st = stats.get((row, col))
+        if st is None:
+            return MISSING
+        text = {"mean": _mean_se(st.mean, st.se), "median": fmt(st.median),
+                "wall": f"{st.median_wall_s:.3g}"}[what]
+        return text + (f" [n={st.n}]" if st.n != usual and what == "mean" else "")
+
+    src = f"; paper: {experiment.source}" if experiment.source and experiment.reference else ""
+    out = [f"{experiment.name}: {experiment.description}", ""]
+    plural = "s" if usual != 1 else ""
+    out.append(f"Final regret, mean ± s.e. over {usual} trial{plural}{src}")
+    lines = []
+    for row in rows:
+        lines.append([row, *(cell(row, c, "mean") for c in cols)])
+        refs = [experiment.reference_for(row, c) for c in cols]
+        if any(r is not None for r in refs):
+            lines.append(["  (paper)", *(_paper(r) for r in refs)])
+    out += _render(["method", *cols], lines)
+    for title, what in (("Median final regret", "median"),
+                        ("Median wall seconds per trial", "wall")):
+        out += ["", title]
+        out += _render(["method", *cols], [[row, *(cell(row, c, what) for c in cols)]
+                                           for row in rows])
+    n_stored = sum(st.n for st in stats.values())
+    out += ["", f"{n_stored} trials stored; {MISSING} = no results yet"
+            + (f"; [n=k] = cell with k trials (others have {usual})"
+               if len(counts) > 1 else "")]
+    failed = store.failures(experiment.name)
+    if failed:
+        out.append(f"{len(failed)} trial(s) failed and are not in the table; rerun the "
+                   "experiment to retry them")
+    return "\n".join(out)
+
+
+def print_table(experiment: Experiment, store: ResultStore) -> None:
+    """Print :func:`format_table`."""
+    print(format_table(experiment, store))
+
+
+def _slug(label: str) -> str:
+    return re.sub(r"[^a-z0-9]+", "-", label.lower()).strip("-") or "task"
+
+
+def _stack(traces: list[FloatArray]) -> FloatArray:
+    """Traces as one (trials, evaluations) array; short ones padded with their last value."""
+    n = max(t.size for t in traces)
+    return np.stack([np.pad(t, (0, n - t.size), mode="edge") if 0 < t.size < n
+                     else t for t in traces if t.size > 0])
+
+
+def _import_matplotlib() -> Any:
+    try:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+    except ImportError as exc:
+        raise MissingDependencyError(
+            "plots need matplotlib, which is not installed: pip install lap3[plots]") from exc
+    return Figure, FigureCanvasAgg
+
+
+def write_plots(experiment: Experiment, store: ResultStore, outdir: str | Path) -> list[Path]:
+    """Write one PNG per task column: best-so-far regret vs evaluations, one line per method
+    (median over trials) with its interquartile band, log y axis.
+
+    Returns:
+        The files written (columns without stored trials are skipped).
+
+    Raises:
+        MissingDependencyError: when matplotlib is not installed (``pip install lap3[plots]``).
+    """
+    Figure, FigureCanvasAgg = _import_matplotlib()  # noqa: N806 - classes
+    outdir = Path(outdir)
+    cells = cell_records(experiment, store, with_trace=True)
+    written = []
+    for col in experiment.columns:
+        lines = [(row, cells[(row, col)]) for row in experiment.rows
+                 if cells.get((row, col)) and any(r.trace.size for r in cells[(row, col)])]
+        if not lines:
+            continue
+        fig = Figure(figsize=(6.4, 4.4), dpi=100)
+        FigureCanvasAgg(fig)
+        ax = fig.add_subplot()
+        log = all(r.regret is not None for _, recs in lines for r in recs)
+        for row, recs in lines:
+            Y = _stack([r.trace for r in recs])
+            if log:
+                Y = np.maximum(Y, 1e-12)  # a regret of exactly 0 still shows on a log axis
+            x = np.arange(1, Y.shape[1] + 1)
+            with np.errstate(invalid="ignore"):
+                q25, med, q75 = np.percentile(Y, [25, 50, 75], axis=0)
+            (ln,) = ax.plot(x, med, label=f"{row} (n={Y.shape[0]})", lw=1.5)
+            ax.fill_between(x, q25, q75, color=ln.get_color(), alpha=0.2, lw=0)
+        if log:
+            ax.set_yscale("log")
+        ax.set_xlabel("evaluations")
+        ax.set_ylabel("best-so-far regret" if log else "best-so-far value")
+        ax.set_title(f"{experiment.name}: {col} (median, IQR band)")
+        ax.grid(True, which="major", alpha=0.3)
+        ax.legend(fontsize="small")
+        fig.tight_layout()
+        outdir.mkdir(parents=True, exist_ok=True)
+        path = outdir / f"{_slug(col)}.png"
+        fig.savefig(path)
+        written.append(path)
+    return written
+
+
+CSV_FIELDS = ("experiment", "row", "column", "task", "task_kwargs", "method", "options",
+              "budget", "seed", "value", "regret", "nfev", "wall_s", "created", "lap3_version",
+              "setting_key")
+
+
+def write_csv(experiment: Experiment, store: ResultStore, path: str | Path) -> int:
+    """Export every stored trial of the experiment (one line each, no traces).
+
+    Returns:
+        The number of trials written.
+    """
+    import json
+
+    recs = store.records(experiment.name, with_trace=False)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="", encoding="utf-8") as fh:
+        w = csv.DictWriter(fh, fieldnames=CSV_FIELDS)
+        w.writeheader()
+        for r in recs:
+            c = r.config
+            w.writerow({
+                "experiment": r.experiment, "row": r.row, "column": r.column,
+                "task": c.get("task"), "task_kwargs": json.dumps(c.get("task_kwargs", {})),
+                "method": c.get("method"), "options": json.dumps(c.get("options", {})),
+                "budget": c.get("budget"), "seed": r.seed, "value": r.value,
+                "regret": r.regret, "nfev": r.nfev, "wall_s": r.wall_s, "created": r.created,
+                "lap3_version": r.versions.get("lap3"), "setting_key": r.setting_key,
+            })
+    return len(recs)
