@@ -78,28 +78,33 @@ def warm_start(X: FloatArray, utility: FloatArray, top_k: int, sigma_mult: float
     return mean, max(sigma_min, spread) * sigma_mult
 
 
-def _in_region(region: RegionTest | None, space: Space, X: FloatArray, n: int,
-               draw: Callable[[int], FloatArray], tries: int) -> FloatArray:
-    """Rejection sampling: keep drawn points inside the region (LaMCTS's restriction)."""
+def _in_region(region: RegionTest | None, space: Space, n: int,
+               draw: Callable[[int, float], FloatArray], tries: int) -> FloatArray:
+    """Rejection sampling into the region (LaMCTS's restriction).
+
+    ``draw(m, shrink)`` proposes m points with its spread scaled by ``shrink``; each round that
+    hits too few points halves the spread, so small regions in high dimension are still found
+    in a few rounds instead of by thousands of rejected draws.
+    """
     if region is None:
-        return space.clip(draw(n))
+        return space.clip(draw(n, 1.0))
     got: list[FloatArray] = []
     have = 0
+    shrink = 1.0
     last = None
     for _ in range(tries):
-        C = space.clip(draw(max(4 * n, 32)))
+        C = space.clip(draw(max(8 * n, 64), shrink))
         last = C
         ok = C[region(C)]
         if ok.size:
             got.append(ok)
             have += ok.shape[0]
         if have >= n:
-            break
-    if have >= n:
-        return np.concatenate(got)[:n]
-    # Region too small to hit: keep what was found, complete with the last draws.
-    pool = np.concatenate([*got, last]) if last is not None else draw(n)
-    return pool[:n]
+            return np.concatenate(got)[:n]
+        shrink *= 0.5
+    # Region too small to hit: keep what was found, complete with the last (tightest) draws.
+    assert last is not None
+    return np.concatenate([*got, last])[:n]
 
 
 @dataclass
@@ -140,12 +145,13 @@ class CMAESSampler:
         region_tries: Rejection rounds before giving up on the region.
         first_from_prior: Start the first persistent run at the space's x0 with its sigma0
             (where a plain CMA-ES starts) instead of from the leaf's best samples.
+        first_wide: Give the first run at least the prior's step size.
     """
 
     def __init__(self, space: Space, rng: np.random.Generator, popsize: int | None = None,
                  top_k: int = 20, sigma_mult: float = 1.0, sigma_min: float = 0.0,
-                 persist: bool = True, max_streams: int = 8, region_tries: int = 16,
-                 first_from_prior: bool = False) -> None:
+                 persist: bool = True, max_streams: int = 8, region_tries: int = 8,
+                 first_from_prior: bool = False, first_wide: bool = False) -> None:
         self.space = space
         self.rng = rng
         self.popsize = popsize
@@ -156,6 +162,7 @@ class CMAESSampler:
         self.max_streams = max_streams
         self.region_tries = region_tries
         self.first_from_prior = first_from_prior
+        self.first_wide = first_wide
         self.streams: dict[int, _Stream] = {}
         self._leaf_stream: dict[tuple[int, ...], int] = {}
         self._next_id = 0
@@ -178,8 +185,8 @@ class CMAESSampler:
         if sid is None:
             mean, sigma = warm_start(ctx.X, ctx.utility, self.top_k, self.sigma_mult,
                                      self.sigma_min, self.space.sigma0)
-            X = _in_region(ctx.region, self.space, ctx.X, n,
-                           lambda m: mean + sigma * self.rng.standard_normal((m, self.space.dim)),
+            X = _in_region(ctx.region, self.space, n,
+                           lambda m, k: mean + k * sigma * self.rng.standard_normal((m, self.space.dim)),
                            self.region_tries)
             return X, [None] * n
         X, ids = self.streams[sid].cma.ask(n)
@@ -197,12 +204,15 @@ class CMAESSampler:
                 return int(min(cand, key=lambda k: (self.streams[int(k)].best_value, int(k))))
         if self.streams and not ctx.holds_best:
             return None
-        if self.first_from_prior and self._next_id == 0:
-            # The first run starts where a plain CMA-ES would: the prior mean and step size.
-            mean, sigma = self.space.x0, self.space.sigma0 * self.sigma_mult
-        else:
-            mean, sigma = warm_start(ctx.X, ctx.utility, self.top_k, self.sigma_mult,
-                                     self.sigma_min, self.space.sigma0)
+        mean, sigma = warm_start(ctx.X, ctx.utility, self.top_k, self.sigma_mult,
+                                 self.sigma_min, self.space.sigma0)
+        if self._next_id == 0:
+            if self.first_from_prior:
+                # Start where a plain CMA-ES would: the prior mean and step size.
+                mean, sigma = self.space.x0, self.space.sigma0 * self.sigma_mult
+            elif self.first_wide:
+                # Centred on the best leaf, but as wide as the prior: a global first run.
+                sigma = max(sigma, self.space.sigma0 * self.sigma_mult)
         best_local = int(np.argmax(ctx.utility))
         cma = CMAStream(mean, sigma, self.rng, self.space, popsize=self.popsize)
         sid = self._next_id
@@ -237,7 +247,7 @@ class UniformSampler:
     """
 
     def __init__(self, space: Space, rng: np.random.Generator, sobol: bool = True,
-                 region_tries: int = 16) -> None:
+                 region_tries: int = 8) -> None:
         self.space = space
         self.rng = rng
         self.sobol = sobol
@@ -253,7 +263,7 @@ class UniformSampler:
         width = np.maximum(hi - lo, 1e-9 * (1 + np.abs(lo)))
         d = self.space.dim
 
-        def draw(m: int) -> FloatArray:
+        def draw(m: int, shrink: float) -> FloatArray:
             if self.sobol:
                 eng = qmc.Sobol(d, scramble=True, seed=self.rng)
                 with warnings.catch_warnings():
@@ -261,9 +271,9 @@ class UniformSampler:
                     u = eng.random(m)
             else:
                 u = self.rng.random((m, d))
-            return lo + u * width
+            return lo + (0.5 - 0.5 * shrink) * width + u * (shrink * width)
 
-        return _in_region(ctx.region, self.space, ctx.X, n, draw, self.region_tries), [None] * n
+        return _in_region(ctx.region, self.space, n, draw, self.region_tries), [None] * n
 
     def observe(self, tokens: list[Any], values: FloatArray, indices: NDArray[np.intp]) -> None:
         """Uniform sampling keeps no state."""

@@ -68,6 +68,7 @@ class LaP3Config:
         max_streams: CMA-ES runs kept alive at once.
         first_from_prior: Start the first CMA-ES run at the space's x0/sigma0, as a plain
             CMA-ES would (False: from the best leaf's samples, as the authors).
+        first_wide: Give the first CMA-ES run at least the prior's step size sigma0.
         restrict_to_region: Reject candidates outside the leaf's region (LaMCTS); needs a
             latent computable from x.
         max_depth: Depth limit of the tree.
@@ -80,7 +81,7 @@ class LaP3Config:
     leaf_size: int = 20
     repartition_every: int = 50
     repartition_growth: float = 0.05
-    cp: float = 0.01
+    cp: float = 0.001
     ucb: str = "log"
     node_value: str = "max"
     normalize: bool = True
@@ -91,7 +92,7 @@ class LaP3Config:
     standardize: bool = True
     value_weight: float = 1.0
     svm_c: float = 1.0
-    svm_max_samples: int = 1000
+    svm_max_samples: int = 500
     sampler: str = "cmaes"
     persist: bool = True
     popsize: int | None = None
@@ -100,6 +101,7 @@ class LaP3Config:
     sigma_min: float = 0.0
     max_streams: int = 8
     first_from_prior: bool = False
+    first_wide: bool = False
     restrict_to_region: bool = False
     max_depth: int = 64
     tree_max_samples: int = 2000
@@ -157,7 +159,8 @@ class LaP3(Optimizer):
             self.sampler = CMAESSampler(self.space, srng, popsize=c.popsize, top_k=c.top_k,
                                         sigma_mult=c.sigma_mult, sigma_min=c.sigma_min,
                                         persist=c.persist, max_streams=c.max_streams,
-                                        first_from_prior=c.first_from_prior)
+                                        first_from_prior=c.first_from_prior,
+                                        first_wide=c.first_wide)
         else:
             self.sampler = UniformSampler(self.space, srng)
         self._init_X = self.space.sample_init(self.child_rng(_RNG_INIT), c.n_init)

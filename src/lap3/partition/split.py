@@ -49,15 +49,50 @@ class SplitConfig:
     standardize: bool = True
     value_weight: float = 1.0
     svm_c: float = 1.0
-    svm_max_samples: int = 1000
-    kmeans_restarts: int = 3
+    svm_max_samples: int = 500
+    kmeans_restarts: int = 2
+
+
+@dataclass
+class SvmBoundary:
+    """The decision function of a fitted binary RBF SVM, evaluated with NumPy.
+
+    f(z) = sum_i a_i exp(-gamma |z - sv_i|^2) + b; label = classes[1] if f(z) > 0 else
+    classes[0] (scikit-learn's convention). One matrix product per batch instead of
+    scikit-learn's per-call validation: membership walks call it thousands of times. The split
+    labels are computed with the same function, so the walk agrees with the assignment exactly.
+    """
+
+    sv: FloatArray
+    sv_sq: FloatArray
+    coef: FloatArray
+    intercept: float
+    gamma: float
+    classes: IntArray
+
+    @classmethod
+    def from_svc(cls, svc: SVC, gamma: float) -> SvmBoundary:
+        """Extract the boundary of a fitted two-class ``SVC``."""
+        sv = np.asarray(svc.support_vectors_, dtype=float)
+        return cls(sv=sv, sv_sq=(sv**2).sum(axis=1), coef=np.asarray(svc.dual_coef_[0], float),
+                   intercept=float(svc.intercept_[0]), gamma=gamma,
+                   classes=np.asarray(svc.classes_, dtype=np.intp))
+
+    def decision(self, Zs: FloatArray) -> FloatArray:
+        """Decision values of standardised latents."""
+        d2 = (Zs**2).sum(axis=1)[:, None] - 2.0 * Zs @ self.sv.T + self.sv_sq[None, :]
+        return np.exp(-self.gamma * np.maximum(d2, 0.0)) @ self.coef + self.intercept
+
+    def predict(self, Zs: FloatArray) -> IntArray:
+        """Labels of standardised latents."""
+        return np.where(self.decision(Zs) > 0, self.classes[1], self.classes[0]).astype(np.intp)
 
 
 @dataclass
 class SplitResult:
     """A successful split: the boundary and which samples went where."""
 
-    svm: SVC
+    svm: SvmBoundary
     mean: FloatArray
     scale: FloatArray
     good_label: int
@@ -65,7 +100,7 @@ class SplitResult:
 
     def predict(self, Z: FloatArray) -> IntArray:
         """SVM labels of latent vectors Z (n, k)."""
-        return np.asarray(self.svm.predict((Z - self.mean) / self.scale), dtype=np.intp)
+        return self.svm.predict((Z - self.mean) / self.scale)
 
     def is_good(self, Z: FloatArray) -> NDArray[np.bool_]:
         """Whether each latent vector falls on the good side."""
@@ -153,17 +188,18 @@ def split_node(Z: FloatArray, utility: FloatArray, rng: np.random.Generator,
             parts.append(rng.choice(idx, size=min(take, idx.size), replace=False))
         train = np.sort(np.concatenate(parts))
     c = config.svm_c
-    svm: SVC | None = None
+    svm: SvmBoundary | None = None
     labels: IntArray | None = None
     while c <= 1e10:
-        cand = SVC(kernel="rbf", gamma=1.0 / k, C=c, max_iter=200_000)
+        svc = SVC(kernel="rbf", gamma=1.0 / k, C=c, max_iter=200_000)
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", ConvergenceWarning)
-                cand.fit(Zs[train], clusters[train])
-            pred = np.asarray(cand.predict(Zs), dtype=np.intp)
+                svc.fit(Zs[train], clusters[train])
         except (ValueError, np.linalg.LinAlgError):
             return None
+        cand = SvmBoundary.from_svc(svc, 1.0 / k)
+        pred = cand.predict(Zs)
         if np.bincount(pred, minlength=2).min() >= 2:
             svm, labels = cand, pred
             break
