@@ -151,3 +151,22 @@ def test_exploration_does_not_thrash_cma_runs():
         opt.tell(X, ackley(X))
     assert 1 <= opt.sampler._next_id <= 15
     assert len(opt.sampler.streams) <= opt.config.max_streams
+
+
+def test_checkpoint_file_round_trip(tmp_path):
+    sp = Space.box(-5, 10, dim=3)
+    ref = make_optimizer("lap3", sp, seed=9, **SMALL)
+    half = make_optimizer("lap3", sp, seed=9, **SMALL)
+    for opt, steps in ((ref, 40), (half, 20)):
+        for _ in range(steps):
+            X = opt.ask(2)
+            opt.tell(X, ackley(X), X[:, :1] ** 2)
+    path = lap3.save_checkpoint(half, tmp_path / "run")
+    resumed = lap3.load_checkpoint(path)
+    for _ in range(20):
+        X = resumed.ask(2)
+        resumed.tell(X, ackley(X), X[:, :1] ** 2)
+    assert np.array_equal(resumed.store.X, ref.store.X)
+    (tmp_path / "junk.npz").write_bytes(b"not a checkpoint")
+    with pytest.raises(ValueError, match="checkpoint"):
+        lap3.load_checkpoint(tmp_path / "junk.npz")

@@ -4,6 +4,7 @@ Optimisers minimise (see :mod:`lap3.base`); :func:`maximize` and the planners sp
 """
 
 from lap3.base import Optimizer, available_methods, make_optimizer
+from lap3.checkpoint import load_checkpoint, save_checkpoint
 from lap3.minimize import History, ObjectiveError, maximize, minimize
 from lap3.space import Space
 
@@ -15,8 +16,10 @@ __all__ = [
     "Optimizer",
     "Space",
     "available_methods",
+    "load_checkpoint",
     "make_optimizer",
     "maximize",
     "minimize",
+    "save_checkpoint",
     "__version__",
 ]
