@@ -170,3 +170,11 @@ def test_checkpoint_file_round_trip(tmp_path):
     (tmp_path / "junk.npz").write_bytes(b"not a checkpoint")
     with pytest.raises(ValueError, match="checkpoint"):
         lap3.load_checkpoint(tmp_path / "junk.npz")
+
+
+def test_minimize_with_instance_rejects_ignored_arguments():
+    opt = make_optimizer("random", Space.box(-1, 1, dim=2), seed=0)
+    with pytest.raises(ValueError, match="seed"):
+        lap3.minimize(sphere, budget=5, method=opt, seed=3, vectorized=True)
+    res = lap3.minimize(sphere, budget=5, method=opt, vectorized=True)
+    assert res.nfev == 5

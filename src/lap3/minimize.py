@@ -159,8 +159,12 @@ def minimize(
         raise TypeError(f"fun: expected a callable, got {type(fun).__name__}")
     if isinstance(method, Optimizer):
         opt = method
-        if options:
-            raise ValueError("options: pass them to the optimiser's constructor instead")
+        same_space = isinstance(bounds, Space) and bounds == opt.space
+        given = [k for k, v in (("seed", seed), ("bounds", None if same_space else bounds), ("dim", dim),
+                                ("x0", x0), ("sigma0", sigma0)) if v is not None] + sorted(options)
+        if given:
+            raise ValueError(f"{', '.join(given)}: the optimiser instance already has its space, "
+                             "seed and options; pass them to its constructor instead")
     else:
         space: Space = as_space(bounds, dim=dim, x0=x0, sigma0=sigma0)
         opt = make_optimizer(method, space, seed=seed, **options)
