@@ -1,0 +1,1 @@
+"""Environments for planning: fast vectorised simulations with snapshot/restore."""

@@ -1,0 +1,240 @@
+"""Geometry of the navigation tasks, generated deterministically per seed (SPEC 2.1).
+
+Coordinates are world (x, z), as in MiniWorld's floor plan. Actions move the agent by
+(dx, dz) = s * (tanh(a1), tanh(a0)) (SPEC 2.1: dz = s tanh(a0), dx = s tanh(a1)).
+
+Walls are axis-aligned rectangles, outer boundary included. Goal boxes are obstacles too; as in
+MiniWorld (whose entities collide as discs of radius = half their horizontal diagonal), a box of
+side ``a`` collides as a disc of radius ``a * sqrt(2) / 2`` (:attr:`NavLayout.object_radius`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+AGENT_RADIUS = 0.4
+TASKS = ("MazeS3", "FourRooms", "SelectObj")
+WALL_THICKNESS = 0.25  # outer boundary walls lie just outside the floor
+
+# MazeS3 geometry (appendix H.1): 3x3 rooms of 3x3 units, 0.25 gaps.
+MAZE_ROOMS = 3
+MAZE_ROOM = 3.0
+MAZE_GAP = 0.25
+MAZE_PITCH = MAZE_ROOM + MAZE_GAP
+
+
+@dataclass(frozen=True, eq=False)
+class NavLayout:
+    """One episode's geometry.
+
+    Attributes:
+        task: Task name ("MazeS3", "FourRooms", "SelectObj").
+        seed: Environment seed the layout was generated from.
+        walls: Axis-aligned obstacle rectangles, shape (K, 4): x_min, z_min, x_max, z_max
+            (outer walls included, so the agent can never leave the floor).
+        floor: The floor plan's extent: x_min, z_min, x_max, z_max.
+        start: Agent start position (x, z), shape (2,).
+        goals: Goal box centres, shape (G, 2) (SelectObj: row 0 near box, row 1 far box).
+        goal_size: Side length of the goal boxes.
+        step_size: s, the per-step move length scale.
+        horizon: Episode length T.
+        early_end: Whether reaching the goal ends the episode (not for SelectObj).
+    """
+
+    task: str
+    seed: int
+    walls: FloatArray
+    floor: FloatArray
+    start: FloatArray
+    goals: FloatArray
+    goal_size: float
+    step_size: float
+    horizon: int
+    early_end: bool
+
+    @property
+    def object_radius(self) -> float:
+        """Collision (and success) radius of a goal box: half its diagonal, MiniWorld-style."""
+        return self.goal_size * math.sqrt(2.0) / 2.0
+
+    @property
+    def success_radius(self) -> float:
+        """Centre distance below which the goal counts as reached: r_box + r_agent + 1.1 s (SPEC 2.1)."""
+        return self.object_radius + AGENT_RADIUS + 1.1 * self.step_size
+
+
+def disc_hits(points: FloatArray, walls: FloatArray, objects: FloatArray, r_obj: float,
+              radius: float = AGENT_RADIUS) -> BoolArray:
+    """Whether discs of ``radius`` centred at ``points`` (B, 2) intersect any wall or object disc.
+
+    Uses the clamped distance from each centre to each rectangle; touching (distance equal to the
+    radius) is not an intersection, so a start 0.4 from a wall is valid.
+
+    Args:
+        points: Disc centres, shape (B, 2).
+        walls: Rectangles (K, 4) as x_min, z_min, x_max, z_max.
+        objects: Object disc centres (G, 2).
+        r_obj: Object disc radius.
+        radius: Agent disc radius.
+
+    Returns:
+        Boolean array (B,).
+    """
+    x = points[:, 0:1]
+    z = points[:, 1:2]
+    dx = np.maximum(np.maximum(walls[:, 0] - x, x - walls[:, 2]), 0.0)
+    dz = np.maximum(np.maximum(walls[:, 1] - z, z - walls[:, 3]), 0.0)
+    hit: BoolArray = (dx * dx + dz * dz < radius * radius).any(axis=1)
+    if len(objects):
+        ox = x - objects[:, 0]
+        oz = z - objects[:, 1]
+        hit |= (ox * ox + oz * oz < (radius + r_obj) ** 2).any(axis=1)
+    return hit
+
+
+def _outer_walls(x0: float, z0: float, x1: float, z1: float) -> list[list[float]]:
+    w = WALL_THICKNESS
+    return [[x0 - w, z0 - w, x0, z1 + w], [x1, z0 - w, x1 + w, z1 + w],
+            [x0, z0 - w, x1, z0], [x0, z1, x1, z1 + w]]
+
+
+def carve_maze(rng: np.random.Generator) -> tuple[list[tuple[int, int]], set[frozenset[tuple[int, int]]]]:
+    """Recursive-backtracker maze over the 3x3 rooms, from the top-left room (0, 0) (appendix H.1).
+
+    Rooms are (i, j) = (column along x, row along z). Neighbours are tried in a random order
+    (MiniWorld's ``visit``), consuming one ``rng.permutation(4)`` per visited room.
+
+    Args:
+        rng: Generator consumed by the maze.
+
+    Returns:
+        The rooms in first-visit order (the goal goes in the last one) and the carved connections.
+    """
+    moves = ((0, 1), (0, -1), (-1, 0), (1, 0))
+    order: list[tuple[int, int]] = []
+    carved: set[frozenset[tuple[int, int]]] = set()
+
+    def visit(room: tuple[int, int]) -> None:
+        order.append(room)
+        for k in rng.permutation(4):
+            di, dj = moves[int(k)]
+            nxt = (room[0] + di, room[1] + dj)
+            if not (0 <= nxt[0] < MAZE_ROOMS and 0 <= nxt[1] < MAZE_ROOMS) or nxt in order:
+                continue
+            carved.add(frozenset((room, nxt)))
+            visit(nxt)
+
+    visit((0, 0))
+    return order, carved
+
+
+def maze_room_box(room: tuple[int, int]) -> tuple[float, float, float, float]:
+    """Extent x_min, z_min, x_max, z_max of MazeS3 room (i, j): [i*3.25, i*3.25+3] per axis."""
+    x0, z0 = room[0] * MAZE_PITCH, room[1] * MAZE_PITCH
+    return x0, z0, x0 + MAZE_ROOM, z0 + MAZE_ROOM
+
+
+def _maze(seed: int, rng: np.random.Generator) -> NavLayout:
+    order, carved = carve_maze(rng)
+    size = MAZE_ROOMS * MAZE_PITCH - MAZE_GAP  # 9.5
+    walls = _outer_walls(0.0, 0.0, size, size)
+    for gi in range(MAZE_ROOMS - 1):  # junction pieces between four rooms always remain
+        for gj in range(MAZE_ROOMS - 1):
+            gx, gz = gi * MAZE_PITCH + MAZE_ROOM, gj * MAZE_PITCH + MAZE_ROOM
+            walls.append([gx, gz, gx + MAZE_GAP, gz + MAZE_GAP])
+    for i in range(MAZE_ROOMS):
+        for j in range(MAZE_ROOMS):
+            x0, z0, x1, z1 = maze_room_box((i, j))
+            if i + 1 < MAZE_ROOMS and frozenset(((i, j), (i + 1, j))) not in carved:
+                walls.append([x1, z0, x1 + MAZE_GAP, z1])
+            if j + 1 < MAZE_ROOMS and frozenset(((i, j), (i, j + 1))) not in carved:
+                walls.append([x0, z1, x1, z1 + MAZE_GAP])
+    start = rng.uniform(AGENT_RADIUS, MAZE_ROOM - AGENT_RADIUS, size=2)
+    goal_size = 0.8
+    r_obj = goal_size * math.sqrt(2.0) / 2.0
+    x0, z0, _, _ = maze_room_box(order[-1])
+    # The box's collision disc fits inside the last-visited room.
+    goal = np.array([x0, z0]) + rng.uniform(r_obj, MAZE_ROOM - r_obj, size=2)
+    return NavLayout("MazeS3", seed, np.array(walls, dtype=np.float64),
+                     np.array([0.0, 0.0, size, size]), start, goal[None, :], goal_size, 0.3, 216, True)
+
+
+# FourRooms free floor: four 6x6 corner rooms and four 2x2 corridors along the outer edge.
+FOUR_ROOMS_FREE = np.array([
+    [-7.0, 1.0, -1.0, 7.0], [1.0, 1.0, 7.0, 7.0], [-7.0, -7.0, -1.0, -1.0], [1.0, -7.0, 7.0, -1.0],
+    [-1.0, 5.0, 1.0, 7.0], [-1.0, -7.0, 1.0, -5.0], [-7.0, -1.0, -5.0, 1.0], [5.0, -1.0, 7.0, 1.0],
+])
+# The cross-shaped central obstacle: everything in [-7, 7]^2 that is not free floor.
+FOUR_ROOMS_CROSS = [[-1.0, -5.0, 1.0, 5.0], [-5.0, -1.0, 5.0, 1.0]]
+
+
+def _four_rooms(seed: int, rng: np.random.Generator) -> NavLayout:
+    walls = np.array(_outer_walls(-7.0, -7.0, 7.0, 7.0) + FOUR_ROOMS_CROSS, dtype=np.float64)
+    areas = (FOUR_ROOMS_FREE[:, 2] - FOUR_ROOMS_FREE[:, 0]) * (FOUR_ROOMS_FREE[:, 3] - FOUR_ROOMS_FREE[:, 1])
+    no_objects = np.zeros((0, 2))
+    for _ in range(10_000):  # region by area, uniform inside, reject if the disc touches a wall
+        box = FOUR_ROOMS_FREE[rng.choice(len(areas), p=areas / areas.sum())]
+        start = rng.uniform(box[:2], box[2:])
+        if not disc_hits(start[None, :], walls, no_objects, 0.0)[0]:
+            break
+    else:  # pragma: no cover - acceptance is about 80 %
+        raise RuntimeError("FourRooms: could not place the agent")
+    # Point symmetry: -start is free too, and an 0.8 box fits where a 0.4-radius disc does.
+    return NavLayout("FourRooms", seed, walls, np.array([-7.0, -7.0, 7.0, 7.0]), start, -start[None, :],
+                     0.8, 0.2, 250, True)
+
+
+def _select_obj(seed: int, rng: np.random.Generator) -> NavLayout:
+    half = 6.0
+    walls = np.array(_outer_walls(-half, -half, half, half), dtype=np.float64)
+    goal_size = 0.1
+    r_obj = goal_size * math.sqrt(2.0) / 2.0
+    start = rng.uniform(-0.1, 0.1, size=2)
+    for _ in range(100_000):  # rejection sample (acceptance is about 8 %)
+        ang = rng.uniform(0.0, 2.0 * math.pi, size=2)
+        dist = np.array([rng.uniform(4.0, 4.5), rng.uniform(5.0, 5.5)])
+        boxes = start + dist[:, None] * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+        sep = float(np.linalg.norm(boxes[0] - boxes[1]))
+        if 3.0 <= sep <= 4.0 and bool(np.all(np.abs(boxes) <= half - r_obj)):
+            break
+    else:  # pragma: no cover
+        raise RuntimeError("SelectObj: could not place the boxes")
+    return NavLayout("SelectObj", seed, walls, np.array([-half, -half, half, half]), start, boxes,
+                     goal_size, 0.05, 200, False)
+
+
+def make_layout(task: str, seed: int) -> NavLayout:
+    """Generate the layout of ``task`` for environment ``seed`` (SPEC 2.1, appendix H.1).
+
+    Deterministic: all randomness comes from ``numpy.random.default_rng(seed)``.
+
+    Args:
+        task: One of "MazeS3", "FourRooms", "SelectObj".
+        seed: Non-negative integer environment seed (trial i uses seed i).
+
+    Returns:
+        The episode's :class:`NavLayout`.
+
+    Raises:
+        ValueError: If ``task`` is unknown or ``seed`` is negative.
+        TypeError: If ``seed`` is not an integer.
+    """
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
+        raise TypeError(f"seed must be an int, got {type(seed).__name__}")
+    if seed < 0:
+        raise ValueError(f"seed must be non-negative, got {seed}")
+    builders = {"MazeS3": _maze, "FourRooms": _four_rooms, "SelectObj": _select_obj}
+    if task not in builders:
+        raise ValueError(f"unknown navigation task {task!r}; expected one of {TASKS}")
+    seed = int(seed)
+    layout = builders[task](seed, np.random.default_rng(seed))
+    for arr in (layout.walls, layout.floor, layout.start, layout.goals):
+        arr.setflags(write=False)
+    return layout
