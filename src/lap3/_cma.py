@@ -50,6 +50,9 @@ class CMAStream:
             "tolfunhist": 0.0,
             "tolflatfitness": 1e9,
             "tolstagnation": int(1e9),
+            # pycma switches to TPA step-size adaptation at high dimension, which needs each
+            # generation told before the next is asked; CSA allows generations in flight.
+            "AdaptSigma": cma.sigma_adaptation.CMAAdaptSigmaCSA,
         }
         if space.lower is not None and space.upper is not None:
             opts["bounds"] = [space.lower.tolist(), space.upper.tolist()]

@@ -1,0 +1,169 @@
+"""Navigation benchmark (issue 3): success % over environment seeds, and the speed breakdown.
+
+    python benchmarks/bench_nav.py --seeds 64 --workers 2           # success table
+    python benchmarks/bench_nav.py --speed                          # one MazeS3 trial, timed
+
+Trial i plans environment seed i open-loop with 2000 rollouts (the paper's budget) and executes
+the best plan; success % is reported with its standard error. Every finished trial is appended
+to a JSON-lines file at once, so an interrupted run resumes (``--out``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_v] = "1"
+
+import numpy as np  # noqa: E402
+
+PAPER = {  # table 5 (success %, 256 trials)
+    "lap3-paper": (57.0, 89.1, 45.3), "cem": (25.0, 69.9, 0.4), "cmaes": (23.8, 79.7, 1.2),
+    "random": (0.4, 0.0, 3.1), "lamcts": (23.4, 20.3, 0.8),
+}
+TASKS = ("MazeS3", "FourRooms", "SelectObj")
+METHODS = ("lap3", "lap3-paper", "cem", "cmaes", "random", "lamcts")
+BUDGET = 2000
+BATCH = 20  # candidates per ask: rollouts are simulated in batches
+
+
+def method_options(label: str, task: str) -> tuple[str, dict[str, Any], str]:
+    """(registered method, options, latent of the objective) of a table row."""
+    from lap3.tasks.nav import method_preset
+
+    if label == "lap3":
+        return "lap3", method_preset("lap3", task, "recommended"), "cnn"
+    if label == "lap3-paper":
+        return "lap3", method_preset("lap3", task, "paper"), "cnn"
+    return label, method_preset(label, task), "none"
+
+
+def one(task: str, label: str, seed: int) -> dict[str, Any]:
+    import lap3
+    import lap3.optimizers  # noqa: F401
+    from lap3.tasks.nav import nav_objective
+
+    method, opts, latent = method_options(label, task)
+    obj, info = nav_objective(task, seed, latent)
+    t0 = time.perf_counter()
+    res = lap3.maximize(obj, info["space"], BUDGET, method=method, seed=seed, vectorized=True,
+                        batch_size=BATCH, **opts)
+    wall = time.perf_counter() - t0
+    out = obj.outcome(res.x)
+    return {"task": task, "method": label, "seed": seed, "success": out["success"],
+            "return": out["return"], "wall": wall}
+
+
+def table(rows: list[dict[str, Any]], methods: list[str], tasks: list[str]) -> None:
+    print(f"\nsuccess % ± s.e. (mean return) over environment seeds; budget {BUDGET}; paper = table 5")
+    print(f"{'method':11s}" + "".join(f"{t:>30s}" for t in tasks) + f"{'median s/trial':>16s}")
+    for m in methods:
+        cells = []
+        walls = []
+        for t in tasks:
+            rs = [r for r in rows if r["task"] == t and r["method"] == m]
+            walls += [r["wall"] for r in rs]
+            if not rs:
+                cells.append(f"{'—':>30s}")
+                continue
+            s = 100 * np.array([r["success"] for r in rs])
+            se = s.std(ddof=1) / np.sqrt(len(s)) if len(s) > 1 else 0.0
+            ret = np.mean([r["return"] for r in rs])
+            paper = PAPER.get(m, (None,) * 3)[TASKS.index(t)]
+            ptxt = f" [{paper}]" if paper is not None else ""
+            cells.append(f"{s.mean():5.1f} ± {se:4.1f} ({ret:6.2f}) n={len(s)}{ptxt}".rjust(30))
+        print(f"{m:11s}" + "".join(cells) + f"{np.median(walls) if walls else float('nan'):16.2f}")
+
+
+def speed() -> None:
+    """One LaP3 MazeS3 trial with its time split by part, and a CMA-ES trial, same rollouts."""
+    import lap3
+    import lap3.optimizers.lap3 as lap3_mod
+    from lap3.base import make_optimizer
+    from lap3.tasks.nav import method_preset, nav_objective
+
+    parts: dict[str, float] = {}
+    totals: dict[str, float] = {}
+
+    def timed(name: str, fn: Any) -> Any:
+        def wrapper(*a: Any, **k: Any) -> Any:
+            t = time.perf_counter()
+            try:
+                return fn(*a, **k)
+            finally:
+                parts[name] = parts.get(name, 0.0) + time.perf_counter() - t
+        return wrapper
+
+    for latent in ("cnn", "positions"):
+        parts.clear()
+        obj, info = nav_objective("MazeS3", 0, latent)
+        obj.rollout = timed("rollouts", obj.rollout)  # type: ignore[method-assign]
+        obj.features = timed("latent (render + CNN)" if latent == "cnn" else "latent (positions)",
+                             obj.features)  # type: ignore[method-assign]
+        opts = method_preset("lap3", "MazeS3", "recommended")
+        opt = make_optimizer("lap3", info["space"], seed=0, **opts)
+        opt.rebuild = timed("tree rebuild", opt.rebuild)  # type: ignore[method-assign]
+        sel = lap3_mod.select_leaf
+        lap3_mod.select_leaf = timed("tree selection", sel)
+        opt.sampler.propose = timed("sampler", opt.sampler.propose)  # type: ignore[method-assign]
+        opt.sampler.observe = timed("sampler", opt.sampler.observe)  # type: ignore[method-assign]
+        t0 = time.perf_counter()
+        res = lap3.maximize(obj, budget=BUDGET, method=opt, vectorized=True, batch_size=BATCH)
+        total = time.perf_counter() - t0
+        lap3_mod.select_leaf = sel
+        print(f"\nLaP3 MazeS3 seed 0, latent {latent}: {total:.2f} s, success "
+              f"{obj.outcome(res.x)['success']:.0f}")
+        for k, v in parts.items():
+            print(f"  {k:24s} {v:6.2f} s ({100 * v / total:4.1f}%)")
+        print(f"  {'other (ask/tell, glue)':24s} {total - sum(parts.values()):6.2f} s")
+        totals[latent] = total
+    obj, info = nav_objective("MazeS3", 0, "none")
+    t0 = time.perf_counter()
+    lap3.maximize(obj, info["space"], BUDGET, method="cmaes", seed=0, vectorized=True,
+                  batch_size=BATCH, sigma=8.0)
+    cma = time.perf_counter() - t0
+    print(f"\nCMA-ES MazeS3 seed 0 (same budget and batch, no latent): {cma:.2f} s")
+    print(f"ratio LaP3/CMA-ES: cnn latent {totals['cnn'] / cma:.2f}x, "
+          f"positions latent {totals['positions'] / cma:.2f}x")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--seeds", type=int, default=64)
+    ap.add_argument("--tasks", default=",".join(TASKS))
+    ap.add_argument("--methods", default=",".join(METHODS))
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", default="benchmarks/results/nav.jsonl")
+    ap.add_argument("--speed", action="store_true", help="time one trial by part instead")
+    args = ap.parse_args()
+    if args.speed:
+        speed()
+        return
+    tasks, methods = args.tasks.split(","), args.methods.split(",")
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    rows = [json.loads(x) for x in out.read_text().splitlines() if x.strip()] if out.exists() else []
+    have = {(r["task"], r["method"], r["seed"]) for r in rows}
+    jobs = [(t, m, s) for s in range(args.seeds) for t in tasks for m in methods if (t, m, s) not in have]
+    from tqdm import tqdm
+
+    with out.open("a") as fh, tqdm(total=len(jobs), desc="trials") as bar, \
+            ProcessPoolExecutor(max(1, args.workers)) as ex:
+        futs = [ex.submit(one, *j) for j in jobs]
+        for f in futs:
+            r = f.result()
+            fh.write(json.dumps(r) + "\n")
+            fh.flush()
+            rows.append(r)
+            bar.update(1)
+    table([r for r in rows if r["seed"] < args.seeds], methods, tasks)
+
+
+if __name__ == "__main__":
+    main()

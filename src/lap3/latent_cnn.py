@@ -1,0 +1,396 @@
+"""The authors' random-CNN partition latent for the navigation tasks, in NumPy (SPEC 2.1 and 5).
+
+The network (SPEC 2.1): an untrained random 3-D CNN over a rollout's video, 3 x [conv 3x3x3,
+padding 1 -> max-pool 3, stride 2, padding 1], channels 3 -> 6 -> 6 -> 6, no non-linearity: 11 or
+13 frames of 60 x 80 give 6 x 2 x 8 x 10 = 960 features. Sizes follow the input (SPEC 5). Weights
+and biases are uniform(+-1/sqrt(fan_in)) as in PyTorch, from a seeded Generator. Videos are
+channels-last uint8 (B, F, H, W, 3) from :mod:`lap3.envs.nav.render`, on the 0..255 scale as in
+the authors' code; features are flattened in PyTorch's (C, F, H, W) order.
+
+Two definitions. They differ because max-pool and |.| are not linear: CNN(|f - mean|) cannot be
+had from cached CNN(f).
+
+* Default, cached (:class:`CNNFeaturizer`, latent ``"cnn"``): features = CNN(frames - background),
+  the layout's static agent-free frame (so dead, all-zero frames give -background). Each sample is
+  encoded ONCE, when evaluated; the objective returns it as the candidate's ``features``, and at
+  each rebuild :class:`CNNLatent` only centres them by the batch mean (SPEC 5: no re-encoding).
+* The authors' (:class:`AuthorsCNNLatent`, latent ``"cnn-authors"``): CNN(|frames - batch mean|),
+  the mean over all samples, every sample re-encoded at each fit; it keeps the uint8 frames. For
+  the ablation and as a cross-check.
+
+Both are computed exactly and sparsely: a live frame differs from a reference frame at the agent's
+few pixels and a dead frame is all zeros, so an input is "a dense volume set by the pattern of dead
+frames" + "a few pixels". Each pattern's volume goes through the network once (cached tables); the
+pixels are scattered through each linear convolution and each max-pool is redone only in the
+windows they reach. A sample's features depend on that sample alone, bit for bit, however batched.
+:meth:`RandomCNN3D.forward` is the dense reference.
+"""
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from lap3.latent import FeatureLatent, register_latent
+from lap3.space import FloatArray
+
+F32 = NDArray[np.float32]
+U8 = NDArray[np.uint8]
+IntArray = NDArray[np.intp]
+
+
+def cnn_output_shape(n_frames: int, height: int = 60, width: int = 80, channels: int = 6,
+                     layers: int = 3) -> tuple[int, int, int, int]:
+    """(C, F, H, W) of the CNN's output, e.g. (6, 2, 8, 10) for 11 frames of 60 x 80."""
+    f, h, w = n_frames, height, width
+    for _ in range(layers):
+        f, h, w = (f + 1) // 2, (h + 1) // 2, (w + 1) // 2
+    return channels, f, h, w
+
+
+def max_pool3d(y: F32) -> F32:
+    """Max-pool (kernel 3, stride 2, padding 1; padding never wins) over axes 1-3 of (B, F, H, W, C)."""
+    for ax in (3, 2, 1):
+        z = np.moveaxis(y, ax, 0)
+        n, m = len(z), (len(z) + 1) // 2
+        out = z[0::2].copy()  # window centres 2u, then the neighbours 2u - 1 and 2u + 1
+        np.maximum(out[1:], z[1 : 2 * m - 1 : 2], out=out[1:])
+        np.maximum(out[: n // 2], z[1 : 2 * (n // 2) : 2], out=out[: n // 2])
+        y = np.moveaxis(out, 0, ax)
+    return y
+
+
+def _grid_index(offset: IntArray, coords: IntArray, shape: tuple[int, ...]) -> IntArray:
+    """Flat indices offset + ravel(t, i, j), (n, 27), of all combinations of coords (n, 3 axes, 3)."""
+    _, h, w = shape
+    t, i, j = coords[:, 0] * (h * w), coords[:, 1] * w, coords[:, 2]
+    idx = (offset[:, None, None, None] + t[:, :, None, None]) + (i[:, None, :, None] + j[:, None, None, :])
+    return idx.reshape(len(offset), 27)
+
+
+def _rows_matmul(a: F32, b: F32, block: int = 2048) -> F32:
+    """a @ b in fixed-shape row blocks: a row's result never depends on the other rows (bitwise)."""
+    out = np.empty((len(a), b.shape[1]), np.float32)
+    buf = np.zeros((block, a.shape[1]), np.float32)
+    for s in range(0, len(a), block):
+        n = min(block, len(a) - s)
+        buf[:n] = a[s : s + n]
+        out[s : s + n] = (buf @ b)[:n]
+    return out
+
+
+class RandomCNN3D:
+    """Untrained 3-D CNN of the authors (SPEC 2.1) with weights from ``default_rng(seed)``; ``channels``
+    input first; ``bias`` as PyTorch's default (the authors' model). Dense and exact sparse passes."""
+
+    def __init__(self, seed: int = 0, channels: tuple[int, ...] = (3, 6, 6, 6), bias: bool = True) -> None:
+        rng = np.random.default_rng(seed)
+        self.channels = tuple(int(c) for c in channels)
+        self.weights: list[F32] = []
+        self.biases: list[F32] = []
+        for cin, cout in zip(self.channels[:-1], self.channels[1:], strict=True):
+            bound = 1.0 / np.sqrt(cin * 27)
+            self.weights.append(rng.uniform(-bound, bound, (cout, cin, 3, 3, 3)).astype(np.float32))
+            b = rng.uniform(-bound, bound, cout).astype(np.float32)
+            self.biases.append(b if bias else np.zeros(cout, np.float32))
+
+    def conv(self, layer: int, x: F32, chunk_bytes: int = 64 << 20) -> F32:
+        """Dense 3x3x3 convolution (padding 1, plus bias) of ``layer`` on (B, F, H, W, Cin)."""
+        w, bias = self.weights[layer], self.biases[layer]
+        cout, cin = w.shape[:2]
+        b, f, h, wd, c = x.shape
+        if c != cin:
+            raise ValueError(f"x: expected {cin} channels in the last axis, got {c}")
+        fp, hp, wp = f + 2, h + 2, wd + 2
+        wk = w.transpose(2, 3, 4, 1, 0).reshape(3, 9 * cin, cout)  # kt, (ki, kj, c), o
+        step = max(1, chunk_bytes // (fp * hp * wp * 9 * cin * 4))
+        out = np.empty((b, f, h, wd, cout), np.float32)
+        for s in range(0, b, step):  # on the flattened padded grid every tap is a row offset
+            xp = np.pad(np.asarray(x[s : s + step], np.float32), ((0, 0), (1, 1), (1, 1), (1, 1), (0, 0)))
+            n, flat = len(xp), xp.reshape(-1, cin)
+            n9 = len(flat) - 2 * wp - 2
+            x9 = np.empty((n9, 9 * cin), np.float32)
+            for k in range(9):
+                x9[:, k * cin : (k + 1) * cin] = flat[(k // 3) * wp + k % 3 :][:n9]
+            nout = n9 - 2 * hp * wp
+            full = np.empty((len(flat), cout), np.float32)
+            full[:nout] = x9[:nout] @ wk[0]
+            for kt in (1, 2):
+                full[:nout] += x9[kt * hp * wp : kt * hp * wp + nout] @ wk[kt]
+            out[s : s + n] = full.reshape(n, fp, hp, wp, cout)[:, :f, :h, :wd] + bias
+        return out
+
+    def forward(self, x: F32) -> F32:
+        """Dense reference forward pass: (B, F, H, W, 3) -> (B, C * F' * H' * W') float32."""
+        y = np.asarray(x, dtype=np.float32)
+        for layer in range(len(self.weights)):
+            y = max_pool3d(self.conv(layer, y))
+        return np.ascontiguousarray(y.transpose(0, 4, 1, 2, 3)).reshape(len(y), -1)
+
+    def forward_sparse(self, b: IntArray, q: IntArray, vals: F32, pids: IntArray, tables: PatternTables,
+                       n_samples: int, shape: tuple[int, int, int], work: dict[int, F32]) -> F32:
+        """Exact forward pass of inputs ``dense[pids[s]] + sparse`` (module docstring); equals
+        :meth:`forward` up to rounding. The sparse part: sample ``b`` (n,), voxel ``q`` (n, 3) as
+        (frame, row, column), each at most once, channel values ``vals`` (n, Cin). ``work`` holds
+        scratch buffers, all zeros between calls (reused: fresh pages would dominate the cost).
+        """
+        vals = np.asarray(vals, np.float32)
+        ar3, last, shp = np.arange(3), vals, tuple(shape)
+        for layer, w in enumerate(self.weights):
+            cout, cin = w.shape[:2]
+            grid = tuple(v + 2 for v in shp)  # padded by one voxel; tables hold -inf there
+            osh = tuple((v + 1) // 2 for v in shp)
+            gsize, osize, msh = int(np.prod(grid)), int(np.prod(osh)), tuple(v + 2 for v in osh)
+            wm = w.transpose(1, 2, 3, 4, 0).reshape(cin, 27 * cout)
+            contrib = _rows_matmul(vals, wm)
+            # Input q feeds output q + 1 - tap: padded coordinate q + 2 - tap.
+            cidx = (_grid_index(b * gsize, q[:, :, None] + 2 - ar3, grid)[:, :, None] * cout
+                    + np.arange(cout)).ravel()
+            if len(work.get(layer, ())) < n_samples * gsize * cout:
+                work[layer] = np.zeros(n_samples * gsize * cout, np.float32)
+            np.add.at(work[layer], cidx, contrib.ravel())
+            canvas = work[layer][: n_samples * gsize * cout].reshape(-1, cout)
+            # Windows u within reach (|2u - q| <= 2; one spare candidate is harmless), padded by one.
+            u = np.minimum((q[:, :, None] - 1) // 2 + ar3, np.array(osh)[:, None]) + 1
+            mark = np.zeros(n_samples * int(np.prod(msh)), dtype=bool)
+            mark[_grid_index(b * int(np.prod(msh)), u, msh).ravel()] = True
+            bt, *uc = np.nonzero(mark.reshape(n_samples, *msh)[:, 1:-1, 1:-1, 1:-1])
+            ut = np.stack(uc, axis=1)
+            rel = _grid_index(np.zeros(len(bt), np.intp), 2 * ut[:, :, None] + ar3, grid)
+            v = (np.take(canvas, bt[:, None] * gsize + rel, axis=0)
+                 + np.take(tables.pre[layer], pids[bt][:, None] * gsize + rel, axis=0))
+            work[layer][cidx] = 0.0
+            v = v.reshape(len(v), 3, 3, 3, cout)  # separable max over the window's 27 voxels
+            for _ in range(3):  # frames, then rows, then columns: contiguous slices first
+                v = np.maximum(np.maximum(v[:, 0], v[:, 1]), v[:, 2])
+            base = np.take(tables.post[layer], pids[bt] * osize + np.ravel_multi_index(tuple(ut.T), osh), 0)
+            keep = (v != base).any(axis=1)  # v: the pooled values of the touched windows
+            b, q, vals, shp, last = bt[keep], ut[keep], (v - base)[keep], osh, v[keep]
+        out = tables.post[-1].reshape(-1, *shp, self.channels[-1])[pids]
+        out[b, q[:, 0], q[:, 1], q[:, 2]] = last
+        return np.ascontiguousarray(out.transpose(0, 4, 1, 2, 3)).reshape(n_samples, -1)
+
+
+class PatternTables:
+    """Per pattern of dead frames, the pre-pool (padded with -inf) and pooled maps of each layer for
+    the dense input volume ``volume(dead)`` (F, H, W, 3); stacked over patterns for gathers."""
+
+    def __init__(self, cnn: RandomCNN3D, volume: Callable[[NDArray[np.bool_]], F32]) -> None:
+        self.cnn, self.volume = cnn, volume
+        self.ids: dict[bytes, int] = {}
+        self.pre: list[F32] = []
+        self.post: list[F32] = []
+
+    def ids_of(self, dead: NDArray[np.bool_]) -> IntArray:
+        """Pattern ids of the rows of ``dead`` (B, F), computing the tables of new patterns."""
+        uniq, inv = np.unique(dead, axis=0, return_inverse=True)
+        for row in uniq:
+            if row.tobytes() in self.ids:
+                continue
+            y = np.asarray(self.volume(row), np.float32)[None]
+            pres, posts = [], []
+            for layer in range(len(self.cnn.weights)):  # one sample at a time: bitwise reproducible
+                pre = self.cnn.conv(layer, y)
+                pad = np.pad(pre[0], ((1, 1), (1, 1), (1, 1), (0, 0)), constant_values=-np.inf)
+                y = max_pool3d(pre)
+                pres.append(pad.reshape(-1, pad.shape[-1]))
+                posts.append(y[0].reshape(-1, y.shape[-1]))
+            self.ids[row.tobytes()] = len(self.ids)
+            if self.pre:  # stacked once per new pattern (at most F + 1 for rendered rollouts)
+                pres = [np.concatenate(ab) for ab in zip(self.pre, pres, strict=True)]
+                posts = [np.concatenate(ab) for ab in zip(self.post, posts, strict=True)]
+            self.pre, self.post = pres, posts
+        return np.array([self.ids[r.tobytes()] for r in uniq], dtype=np.intp)[inv.reshape(-1)]
+
+
+def _changed_pixels(fr: U8, ref: U8) -> tuple[NDArray[np.bool_], tuple[IntArray, ...]]:
+    """Dead frames (B, F) and the (b, t, i, j) of live frames' pixels that differ from ``ref``."""
+    n, f, h, w, _ = fr.shape
+    flat = fr.reshape(n, f, -1)
+    words = flat.view(np.uint64) if flat.shape[2] % 8 == 0 else flat  # 8 bytes at a time
+    dead = np.asarray(~words.any(axis=2), dtype=bool)
+    if words is flat:  # generic path
+        return dead, np.nonzero((fr != ref).any(axis=4) & ~dead[:, :, None, None])
+    ref_words = np.ascontiguousarray(ref).reshape(-1).view(np.uint64)
+    bb, tt, kk = np.nonzero((words != ref_words) & ~dead[:, :, None])
+    px = np.unique(((bb * f + tt) * (h * w))[:, None] + (kk[:, None] * 8 + np.arange(8)) // 3)
+    bt, p = np.divmod(px, h * w)
+    b, t = np.divmod(bt, f)
+    ok = (flat.reshape(n, f, h * w, 3)[b, t, p] != ref.reshape(-1, 3)[p]).any(axis=1)
+    i, j = np.divmod(p[ok], w)
+    return dead, (b[ok], t[ok], i, j)
+
+
+def _encode_sparse(cnn: RandomCNN3D, frames: U8, ref: U8, delta: Callable[..., F32],
+                   tables: PatternTables, chunk: int, work: dict[int, F32]) -> F32:
+    """CNN(volume(dead) + sparse), the sparse part being delta(pixel, t, i, j) where a live frame != ref."""
+    n, f, h, w, _ = frames.shape
+    out = np.empty((n, int(np.prod(cnn_output_shape(f, h, w, cnn.channels[-1], len(cnn.weights))))), "f4")
+    for s in range(0, n, chunk):
+        fr = np.ascontiguousarray(frames[s : s + chunk])
+        dead, (b, t, i, j) = _changed_pixels(fr, ref)
+        vals = delta(fr[b, t, i, j], t, i, j)
+        out[s : s + len(fr)] = cnn.forward_sparse(b, np.stack([t, i, j], axis=1), vals, tables.ids_of(dead),
+                                                  tables, len(fr), (f, h, w), work)
+    return out
+
+
+class CNNFeaturizer:
+    """Per-sample cached features CNN(frames - background), the default (module docstring).
+
+    Args:
+        background: The layout's static frame (H, W, 3) uint8 (:func:`lap3.envs.nav.render.background`).
+        seed: Seed of the random CNN's weights.
+        chunk: Samples per internal batch (bounds memory; results do not depend on it).
+    """
+
+    def __init__(self, background: U8, seed: int = 0, chunk: int = 32) -> None:
+        bg = np.asarray(background)
+        if bg.ndim != 3 or bg.shape[2] != 3 or bg.dtype != np.uint8:
+            raise ValueError(f"background: expected an (H, W, 3) uint8 image, got {bg.shape} {bg.dtype}")
+        self.background, self.cnn, self.chunk, self._bg32 = bg, RandomCNN3D(seed), int(chunk), bg.astype("f4")
+        self.layout: Any = None
+        self._work: dict[int, F32] = {}  # scratch (about 50 MB for chunk 32), kept between calls
+        self._tables = PatternTables(self.cnn, lambda d: np.where(d[:, None, None, None], -self._bg32,
+                                                                  np.float32(0.0)))
+
+    @classmethod
+    def from_layout(cls, layout: Any, seed: int = 0, chunk: int = 32) -> CNNFeaturizer:
+        """Featurizer of a :class:`~lap3.envs.nav.layouts.NavLayout` (enables :meth:`encode_rollouts`)."""
+        from lap3.envs.nav.render import background
+
+        feat = cls(background(layout), seed, chunk)
+        feat.layout = layout
+        return feat
+
+    def n_features(self, n_frames: int) -> int:
+        """Feature count for videos of ``n_frames`` frames (960 for 11 or 13 frames of 60 x 80)."""
+        h, w = self.background.shape[:2]
+        return int(np.prod(cnn_output_shape(n_frames, h, w, self.cnn.channels[-1])))
+
+    def encode(self, frames: U8) -> F32:
+        """Features of each video (B, F, H, W, 3) uint8 -> (B, n_features) float32."""
+        fr, (h, w) = np.asarray(frames), self.background.shape[:2]
+        if fr.ndim != 5 or fr.shape[2:] != (h, w, 3) or fr.dtype != np.uint8:
+            raise ValueError(f"frames: expected uint8 (B, F, {h}, {w}, 3), got {fr.dtype} {fr.shape}")
+
+        def delta(v: U8, t: IntArray, i: IntArray, j: IntArray) -> F32:
+            return v.astype(np.float32) - self._bg32[i, j]
+
+        return _encode_sparse(self.cnn, fr, self.background, delta, self._tables, self.chunk, self._work)
+
+    def encode_rollouts(self, positions: FloatArray, headings: FloatArray, alive: NDArray[np.bool_] | None,
+                        every: int = 20) -> F32:
+        """Render and encode rollouts (B, H+1, ...), in chunks: the objective's per-candidate features."""
+        from lap3.envs.nav.render import rollout_frames
+
+        if self.layout is None:
+            raise ValueError("encode_rollouts: build the featurizer with CNNFeaturizer.from_layout")
+        step = 8 * self.chunk
+        parts = [self.encode(rollout_frames(self.layout, positions[s : s + step], headings[s : s + step],
+                                            None if alive is None else alive[s : s + step], every))
+                 for s in range(0, len(positions), step)]
+        return np.concatenate(parts, axis=0)
+
+
+class CNNLatent:
+    """Latent ``"cnn"``: the cached per-sample CNN features, centred by the batch mean at each fit."""
+
+    uses_features = True
+
+    def __init__(self) -> None:
+        self._mean: FloatArray | None = None
+
+    def fit(self, X: FloatArray, features: FloatArray | None) -> None:
+        """Store the batch mean of the features (cheap: nothing is re-encoded)."""
+        if features is None:
+            raise ValueError("latent 'cnn': the objective returned no features (see CNNFeaturizer)")
+        self._mean = np.asarray(features, dtype=float).mean(axis=0)
+
+    def transform(self, X: FloatArray, features: FloatArray | None) -> FloatArray:
+        """Centred features."""
+        if features is None or self._mean is None:
+            raise ValueError("latent 'cnn': needs features and a prior fit")
+        return np.asarray(features, dtype=float) - self._mean
+
+
+class AuthorsCNNLatent:
+    """Latent ``"cnn-authors"``: CNN(|frames - batch mean|), all samples re-encoded at each fit.
+
+    With a ``layout``, features are :func:`lap3.envs.nav.render.pose_features` rows and frames are
+    re-rendered from them exactly; otherwise features are flattened uint8 frames (n, F * 60 * 80 * 3),
+    memory-hungry in the sample store (8 bytes per pixel channel).
+    """
+
+    uses_features = True
+
+    def __init__(self, seed: int = 0, layout: Any = None, chunk: int = 32) -> None:
+        self.cnn, self.layout, self.chunk = RandomCNN3D(seed), layout, int(chunk)
+        self.frames: U8 | None = None  # kept, as the authors do
+        self.mean: F32 | None = None
+        self._fit_features: Any = None
+        self._Z: F32 | None = None
+        self._encode: Callable[[U8], F32] | None = None
+
+    def _frames(self, features: FloatArray) -> U8:
+        from lap3.envs.nav import render
+
+        F = np.asarray(features)
+        if self.layout is not None:
+            return render.render_poses(self.layout, F)
+        per = render.FRAME_HEIGHT * render.FRAME_WIDTH * 3
+        if F.ndim != 2 or F.shape[1] % per:
+            raise ValueError(f"latent 'cnn-authors': features must be flattened frames (n, F * {per})")
+        return np.clip(np.rint(F), 0, 255).astype(np.uint8).reshape(len(F), -1, render.FRAME_HEIGHT,
+                                                                     render.FRAME_WIDTH, 3)
+
+    def fit(self, X: FloatArray, features: FloatArray | None) -> None:
+        """Keep the frames, take their mean and encode them all (the authors' re-encoding)."""
+        if features is None:
+            raise ValueError("latent 'cnn-authors': the objective returned no features")
+        fr = self._frames(features)
+        mean = (fr.sum(axis=0, dtype=np.int64) / len(fr)).astype(np.float32)
+        from lap3.envs.nav.render import background
+
+        # Any reference frame gives exact results; one close to most live frames keeps the sparse part small.
+        live = fr[fr.reshape(len(fr), fr.shape[1], -1).any(axis=2)]
+        ref = background(self.layout) if self.layout is not None else (live[0] if len(live) else fr[0, 0])
+        ref_d = np.abs(ref.astype(np.float32) - mean)  # |reference - mean| per frame
+        tables = PatternTables(self.cnn, lambda d: np.where(d[:, None, None, None], mean, ref_d))
+
+        def delta(v: U8, t: IntArray, i: IntArray, j: IntArray) -> F32:
+            return np.abs(v.astype(np.float32) - mean[t, i, j]) - ref_d[t, i, j]
+
+        self._encode = lambda frames: _encode_sparse(self.cnn, frames, ref, delta, tables, self.chunk, {})
+        self.frames, self.mean, self._fit_features = fr, mean, features
+        self._Z = self._encode(fr)
+
+    def transform(self, X: FloatArray, features: FloatArray | None) -> FloatArray:
+        """The fitted encodings, or new frames encoded against the fitted mean."""
+        if features is None or self._Z is None or self._encode is None:
+            raise ValueError("latent 'cnn-authors': needs features and a prior fit")
+        if features is self._fit_features:
+            return self._Z.astype(float)
+        return self._encode(self._frames(features)).astype(float)
+
+
+def positions_features(positions: FloatArray, alive: NDArray[np.bool_] | None, every: int = 20) -> FloatArray:
+    """Sub-sampled agent positions (B, 2 F): (x, z) at steps 0, every, ...; the last live one after an end."""
+    pos = np.asarray(positions, dtype=float)
+    if pos.ndim != 3 or pos.shape[2] != 2:
+        raise ValueError(f"positions: expected shape (B, H+1, 2), got {pos.shape}")
+    b, t1 = pos.shape[:2]
+    steps = np.broadcast_to(np.arange(t1), (b, t1))
+    if alive is not None:
+        al = np.asarray(alive, dtype=bool)
+        if al.shape != (b, t1):
+            raise ValueError(f"alive: expected shape ({b}, {t1}), got {al.shape}")
+        steps = np.maximum(np.maximum.accumulate(np.where(al, steps, -1), axis=1), 0)
+    return np.take_along_axis(pos, steps[:, ::every, None], axis=1).reshape(b, -1)
+
+
+register_latent("cnn", lambda **kw: CNNLatent())
+register_latent("cnn-authors", lambda **kw: AuthorsCNNLatent())
+register_latent("positions", lambda **kw: FeatureLatent())  # the told positions_features, as they are
