@@ -6,6 +6,7 @@ Optimisers minimise (see :mod:`lap3.base`); :func:`maximize` and the planners sp
 from lap3.base import Optimizer, available_methods, make_optimizer
 from lap3.checkpoint import load_checkpoint, save_checkpoint
 from lap3.minimize import History, ObjectiveError, maximize, minimize
+from lap3.planner import Planner
 from lap3.space import Space
 
 __version__ = "0.1.0"
@@ -14,6 +15,7 @@ __all__ = [
     "History",
     "ObjectiveError",
     "Optimizer",
+    "Planner",
     "Space",
     "available_methods",
     "load_checkpoint",

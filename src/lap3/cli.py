@@ -1,4 +1,4 @@
-"""The ``lap3`` command line: ``minimize``, ``bench``, ``report`` and ``list``.
+"""The ``lap3`` command line: ``minimize``, ``plan``, ``bench``, ``report`` and ``list``.
 
 User errors (unknown names, bad values) print one line ``lap3: error: ...`` and exit with 2;
 failed benchmark trials exit with 1; an interrupted run exits with 130 (its finished trials are
@@ -36,6 +36,7 @@ examples:
   lap3 list                                     what methods, tasks and experiments exist
   lap3 minimize ackley --dim 20 --budget 1000 --method random --seed 0
   lap3 minimize levy --method lap3 -o cp=1.5 -o leaf_size=20
+  lap3 plan MazeS3 --seed 0 --budget 2000 --out maze.png   plan one navigation episode
   lap3 bench synthetic-small --methods random --workers 2
   lap3 bench synthetic --trials 10              the appendix table 4 grid (long)
   lap3 report synthetic --csv trials.csv        table + PNG plots in lap3_out/synthetic/
@@ -134,6 +135,28 @@ def build_parser() -> argparse.ArgumentParser:
     _progress_arg(p)
     p.set_defaults(func=cmd_minimize)
 
+    p = sub.add_parser("plan", formatter_class=fmt, help="plan one navigation episode",
+                       description="Plan one episode of a navigation task (open loop, SPEC 2.1) "
+                                   "with the paper's options for the method, print success, "
+                                   "return and time, and optionally draw the path.",
+                       epilog="example:\n  lap3 plan MazeS3 --seed 0 --method lap3 --budget 2000 "
+                              "--out maze.png")
+    p.add_argument("task", metavar="TASK", help="MazeS3, FourRooms or SelectObj")
+    p.add_argument("--seed", type=_nonnegative_int, default=0,
+                   help="environment seed, also the planner's (default 0)")
+    p.add_argument("--method", default="lap3", help="optimiser name (default lap3)")
+    p.add_argument("--budget", type=_positive_int, default=2000,
+                   help="rollouts (default 2000)")
+    p.add_argument("--preset", choices=("paper", "recommended"), default="paper",
+                   help="LaP3 options: the authors' (default) or lap3's recommended")
+    p.add_argument("--latent", choices=("cnn", "positions", "none"), default=None,
+                   help="rollout features (default: cnn for lap3, none for the others)")
+    p.add_argument("-o", "--option", type=parse_option, action="append", metavar="KEY=VALUE",
+                   help="method option overriding the preset, repeatable")
+    p.add_argument("--out", default=None, metavar="PNG", help="draw the executed path here")
+    _progress_arg(p)
+    p.set_defaults(func=cmd_plan)
+
     p = sub.add_parser("bench", formatter_class=fmt, help="run a registered experiment",
                        description="Run every trial of an experiment not yet in the results "
                                    "database, in parallel, then print its table.",
@@ -200,6 +223,52 @@ def cmd_minimize(args: argparse.Namespace) -> int:
     if res.x is not None:
         x = np.array2string(np.asarray(res.x), precision=4, threshold=12, separator=", ")
         print(f"best x      {x}")
+    return 0
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    """``lap3 plan``."""
+    from lap3.planner import Planner
+    from lap3.tasks.nav import method_preset, nav_objective
+
+    latent = args.latent or ("cnn" if args.method == "lap3" else "none")
+    try:
+        options = {**method_preset(args.method, args.task, args.preset), **_options(args.option)}
+        if latent == "none" and options.get("latent") == "features":
+            options["latent"] = "x"  # no features to partition on
+        task, _ = nav_objective(args.task, args.seed, latent=latent)
+        planner = Planner(args.method, horizon=task.horizon, action_dim=task.action_dim,
+                          evaluate=task.evaluate, budget=args.budget, sigma0=task.sigma0,
+                          seed=args.seed, progress=_show_progress(args.progress), **options)
+    except ImportError as exc:
+        raise UsageError(f"navigation tasks unavailable: {exc}") from exc
+    except ValueError as exc:
+        raise UsageError(str(exc)) from exc
+    try:
+        plan = planner.plan(task.initial_state())
+    except ObjectiveError as exc:
+        print(f"lap3: error: {exc}", file=sys.stderr)
+        return 1
+    res = planner.last_result
+    assert res is not None
+    out = task.outcome(plan)
+    print(f"task        {args.task} (seed {args.seed}, horizon {task.horizon}, {task.dim}-D, "
+          f"latent {latent})")
+    print(f"method      {args.method}, options {options}")
+    print(f"success     {'yes' if out['success'] else 'no'}")
+    print(f"return      {out['return']:.6g} (episode length {int(out['end_t'])})")
+    print(f"rollouts    {res.nfev}")
+    print(f"wall time   {res.wall_time:.3f} s")
+    if args.out:
+        try:
+            from lap3.envs.nav.render import plot_path
+        except ImportError as exc:
+            print(f"lap3: error: cannot draw the path ({exc})", file=sys.stderr)
+            return 1
+        ok = "success" if out["success"] else "failure"
+        plot_path(task.layout, task.path(plan), args.out,
+                  title=f"{args.task} seed {args.seed}: {args.method}, {ok}, return {out['return']:.3g}")
+        print(f"wrote {args.out}")
     return 0
 
 

@@ -31,6 +31,7 @@ from lap3.runner.report import (
     write_plots,
 )
 from lap3.runner.store import DEFAULT_DB, ResultStore, TrialRecord
+from lap3.runner.tables import nav_grid  # registers the paper's tables and the nav tasks
 
 __all__ = [
     "DEFAULT_DB",
@@ -49,6 +50,7 @@ __all__ = [
     "format_table",
     "get_experiment",
     "make_objective",
+    "nav_grid",
     "register_experiment",
     "register_task_family",
     "run_experiment",

@@ -4,6 +4,10 @@ Trials run in worker processes (``spawn`` context, one BLAS/OpenMP thread each, 
 parallelism is across trials); results come back to the main process, which alone writes the
 :class:`~lap3.runner.store.ResultStore`, committing each trial as it arrives. A failing trial is
 recorded and reported at the end; it never loses the others.
+
+A task that is a :class:`PlanningTask` (e.g. a navigation episode) is run as a planning trial:
+a :class:`~lap3.planner.Planner` maximises the return from the episode's initial state, the best
+plan is executed open-loop, and its outcome (``success``, ``return``) is stored with the trial.
 """
 
 from __future__ import annotations
@@ -18,10 +22,11 @@ from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 from lap3.base import get_optimizer_class, make_optimizer
 from lap3.minimize import minimize
+from lap3.planner import Planner
 from lap3.runner.experiments import Experiment, Setting, make_objective, task_family
 from lap3.runner.store import ResultStore
 from lap3.space import FloatArray
@@ -47,6 +52,28 @@ class TrialOutcome:
     nfev: int
     trace: FloatArray
     wall_s: float
+    metrics: dict[str, float] = field(default_factory=dict)
+
+
+@runtime_checkable
+class PlanningTask(Protocol):
+    """What a planning trial needs from a task (see :class:`lap3.tasks.nav.NavObjective`)."""
+
+    horizon: int
+    action_dim: int
+
+    @property
+    def space(self) -> Any:
+        """The search space (its ``sigma0`` is the planner's prior)."""
+
+    def initial_state(self) -> Any:
+        """The episode's start state."""
+
+    def evaluate(self, state: Any, action_seqs: Any) -> Any:
+        """Batched rollouts: returns (B,), or (returns, features)."""
+
+    def outcome(self, plan: Any) -> dict[str, float]:
+        """Execute a plan (H, A): at least ``success`` (0/1) and ``return``."""
 
 
 @dataclass(frozen=True)
@@ -81,9 +108,12 @@ class RunSummary:
 
 # -- one trial -------------------------------------------------------------------------------
 def run_trial(job: Job) -> TrialOutcome:
-    """Run one trial in this process: ``minimize(task, task.space, budget, method, seed)``."""
+    """Run one trial in this process: ``minimize(task, task.space, budget, method, seed)``, or
+    for a :class:`PlanningTask` (built for environment seed ``job.seed``), a planning trial."""
     s = job.setting
-    task = make_objective(s.task, **dict(s.task_kwargs))
+    task = make_objective(s.task, seed=job.seed, **dict(s.task_kwargs))
+    if isinstance(task, PlanningTask):
+        return run_planning_trial(job, task)
     res = minimize(task, task.space, s.budget, method=s.method, seed=job.seed,
                    vectorized=bool(getattr(task, "vectorized", True)), **dict(s.options))
     best = res.history.best_so_far
@@ -92,6 +122,25 @@ def run_trial(job: Job) -> TrialOutcome:
         return TrialOutcome(job, float(res.fun), None, int(res.nfev), best, float(res.wall_time))
     return TrialOutcome(job, float(res.fun), float(res.fun) - float(optimum), int(res.nfev),
                         best - float(optimum), float(res.wall_time))
+
+
+def run_planning_trial(job: Job, task: PlanningTask) -> TrialOutcome:
+    """Plan once from the task's initial state with ``budget`` rollouts (optimiser seed =
+    trial seed), execute the best plan open-loop and record its outcome.
+
+    ``value`` and ``trace`` are the best return found and the best-so-far return after each
+    rollout; ``metrics`` holds the task's outcome (``success``, ``return``, ...).
+    """
+    s = job.setting
+    planner = Planner(s.method, horizon=int(task.horizon), action_dim=int(task.action_dim),
+                      evaluate=task.evaluate, budget=s.budget, sigma0=float(task.space.sigma0),
+                      seed=job.seed, **dict(s.options))
+    plan = planner.plan(task.initial_state())
+    res = planner.last_result
+    assert res is not None
+    metrics = {k: float(v) for k, v in task.outcome(plan).items()}
+    return TrialOutcome(job, float(res.fun), None, int(res.nfev), res.history.best_so_far,
+                        float(res.wall_time), metrics)
 
 
 def _safe_trial(job: Job) -> TrialOutcome | Failure:
@@ -167,7 +216,7 @@ def validate(experiment: Experiment) -> None:
             f"(available: {', '.join(available_methods())}); run a subset of methods")
     for s in experiment.settings:
         try:
-            task = make_objective(s.task, **dict(s.task_kwargs))
+            task = make_objective(s.task, seed=0, **dict(s.task_kwargs))
             make_optimizer(s.method, task.space, seed=0, **dict(s.options))
         except ValueError as exc:
             raise ValueError(f"{s.row} on {s.column}: {exc}") from exc
@@ -238,7 +287,7 @@ def run_experiment(
             store.add_trial(experiment.name, s.key, out.job.seed, row=s.row, column=s.column,
                             config={**s.config, "seed": out.job.seed}, value=out.value,
                             regret=out.regret, nfev=out.nfev, trace=out.trace,
-                            wall_s=out.wall_s)
+                            wall_s=out.wall_s, metrics=out.metrics)
             summary.completed += 1
         bar.update(1)
         if on_result is not None:

@@ -6,13 +6,15 @@ as the paper's table: one row per method, one column per task.
 
 Tasks are built by :func:`make_objective` through a table of *task families*, so later task
 families (navigation, MiniGrid, ...) plug in with :func:`register_task_family` without touching
-the runner.
+the runner. A *seeded* family builds one task instance per trial seed (planning: trial i is
+environment seed i); an experiment of ``kind="plan"`` reports success rates and returns.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -107,12 +109,13 @@ class Setting:
 
 @dataclass(frozen=True)
 class Reference:
-    """A value reported in the paper for one table cell (mean ± standard error)."""
+    """A value reported in the paper for one table cell (mean ± standard error; NaN when the
+    paper gives no error). Planning experiments give success percentages."""
 
     row: str
     column: str
     mean: float
-    se: float
+    se: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -124,8 +127,11 @@ class Experiment:
         description: One line for ``lap3 list``.
         settings: The table cells, in row-major display order.
         trials: Default number of seeded trials per setting (seeds 0..trials-1).
-        reference: The paper's values, printed beside ours.
+        reference: The paper's values, printed beside ours. Rows with a reference but no
+            setting (methods lap3 does not have) are shown with the paper's values only.
         source: Where the reference values come from (e.g. ``"appendix, table 4"``).
+        kind: ``"optimize"`` (tables of final regret or value) or ``"plan"`` (trials are
+            planning episodes; tables of success % and return).
     """
 
     name: str
@@ -134,6 +140,7 @@ class Experiment:
     trials: int = 10
     reference: tuple[Reference, ...] = field(default=())
     source: str = ""
+    kind: str = "optimize"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "settings", tuple(self.settings))
@@ -145,11 +152,19 @@ class Experiment:
             raise ValueError(f"experiment {self.name!r}: two settings run the same configuration")
         if self.trials < 1:
             raise ValueError(f"trials: expected a positive integer, got {self.trials!r}")
+        if self.kind not in ("optimize", "plan"):
+            raise ValueError(f"kind: expected 'optimize' or 'plan', got {self.kind!r}")
 
     @property
     def rows(self) -> list[str]:
         """Row labels in display order."""
         return list(dict.fromkeys(s.row for s in self.settings))
+
+    @property
+    def display_rows(self) -> list[str]:
+        """Rows of the printed table: :attr:`rows`, then rows known only from the paper."""
+        rows = self.rows
+        return rows + list(dict.fromkeys(r.row for r in self.reference if r.row not in rows))
 
     @property
     def columns(self) -> list[str]:
@@ -194,16 +209,21 @@ class Experiment:
                                  f"{self.name!r}; choose from {choices}")
             low = {w.lower() for w in wanted}
             settings = [s for s in settings if any(getattr(s, f).lower() in low for f in fields)]
-        return dataclasses.replace(self, settings=tuple(settings))
+        kept = {s.row for s in settings}
+        ran = set(self.rows)  # references of deselected methods go; paper-only rows stay
+        refs = tuple(r for r in self.reference if r.row in kept or r.row not in ran)
+        return dataclasses.replace(self, settings=tuple(settings), reference=refs)
 
 
 # -- task families ---------------------------------------------------------------------------
 @dataclass(frozen=True)
 class TaskFamily:
-    """A source of tasks: ``names()`` lists them, ``make(name, **kwargs)`` builds one."""
+    """A source of tasks: ``names()`` lists them, ``make(name, **kwargs)`` builds one; a
+    ``seeded`` family's ``make(name, seed=..., **kwargs)`` builds the instance of a trial seed."""
 
     names: Callable[[], list[str]]
     make: Callable[..., Objective]
+    seeded: bool = False
 
 
 def _synthetic_names() -> list[str]:
@@ -223,12 +243,14 @@ TASK_FAMILIES: dict[str, TaskFamily] = {"synthetic": TaskFamily(_synthetic_names
 
 
 def register_task_family(name: str, names: Callable[[], list[str]],
-                         make: Callable[..., Objective]) -> None:
+                         make: Callable[..., Objective], *, seeded: bool = False) -> None:
     """Make the tasks of a family available to :func:`make_objective` and experiments.
 
-    ``make`` must be a module-level function: worker processes re-import its module.
+    ``make`` must be a module-level function: worker processes re-import its module. With
+    ``seeded=True`` it is called with the trial's seed as ``seed=`` (an environment seed).
+    ``names`` may raise ImportError when the family's optional dependencies are missing.
     """
-    TASK_FAMILIES[name] = TaskFamily(names, make)
+    TASK_FAMILIES[name] = TaskFamily(names, make, seeded)
 
 
 def _family_names(fam: TaskFamily) -> list[str]:
@@ -249,21 +271,33 @@ def task_family(task_name: str) -> TaskFamily:
     Raises:
         ValueError: for an unknown task, listing the known ones.
     """
-    for fam in TASK_FAMILIES.values():
-        if task_name in _family_names(fam):
-            return fam
+    missing = []
+    for fname, fam in TASK_FAMILIES.items():
+        try:
+            if task_name in fam.names():
+                return fam
+        except ImportError as exc:
+            missing.append(f"{fname} ({exc})")
     known = sorted(n for names in available_tasks().values() for n in names)
+    note = f"; unavailable task families: {', '.join(missing)}" if missing else ""
     raise ValueError(f"task: unknown task {task_name!r}; "
-                     f"choose from {', '.join(known) or '(none)'}")
+                     f"choose from {', '.join(known) or '(none)'}{note}")
 
 
-def make_objective(task_name: str, **kwargs: Any) -> Objective:
+def make_objective(task_name: str, seed: int | None = None, **kwargs: Any) -> Objective:
     """Build a task by name, e.g. ``make_objective("ackley", dim=20)``.
+
+    Args:
+        task_name: The task.
+        seed: The trial seed, passed to seeded families (default 0); others ignore it.
+        **kwargs: Task arguments.
 
     Raises:
         ValueError: for an unknown task or bad task arguments.
     """
     fam = task_family(task_name)
+    if fam.seeded:
+        kwargs = {**kwargs, "seed": 0 if seed is None else int(seed)}
     try:
         return fam.make(task_name, **kwargs)
     except TypeError as exc:
@@ -312,51 +346,3 @@ def grid(methods: Sequence[tuple[str, str, Mapping[str, Any]]],
         for row, method, opts in methods
         for col, task, kw, budget in columns
     )
-
-
-# Row labels as the paper writes them; rows in the paper's order.
-PAPER_METHODS: tuple[tuple[str, str, Mapping[str, Any]], ...] = (
-    ("LaP3", "lap3", {}),
-    ("LaMCTS", "lamcts", {}),
-    ("CMA-ES", "cmaes", {}),
-    ("CEM", "cem", {}),
-    ("RS", "random", {}),
-    ("VOO", "voo", {}),
-)
-
-
-def _ref(row: str, columns: Sequence[str], values: Sequence[tuple[float, float]]
-         ) -> list[Reference]:
-    return [Reference(row, c, m, s) for c, (m, s) in zip(columns, values, strict=True)]
-
-
-_T4_COLS = ("Ackley-20D", "Levy-20D", "Ackley-100D", "Levy-100D")
-
-register_experiment(Experiment(
-    name="synthetic",
-    description="Synthetic functions, appendix table 4 (final regret, 10 trials)",
-    settings=grid(PAPER_METHODS, [
-        ("Ackley-20D", "ackley", {"dim": 20}, 1000),
-        ("Levy-20D", "levy", {"dim": 20}, 1000),
-        ("Ackley-100D", "ackley", {"dim": 100}, 10000),
-        ("Levy-100D", "levy", {"dim": 100}, 10000),
-        ("Rastrigin-20D", "rastrigin", {"dim": 20}, 1000),
-        ("Rosenbrock-20D", "rosenbrock", {"dim": 20}, 1000),
-    ]),
-    trials=10,
-    reference=tuple(
-        _ref("LaMCTS", _T4_COLS, [(0.48, 0.03), (0.51, 0.09), (0.65, 0.25), (14.24, 4.87)])
-        + _ref("LaP3", _T4_COLS, [(0.49, 0.04), (0.34, 0.07), (0.46, 0.15), (11.95, 3.56)])
-    ),
-    source="appendix, table 4",
-))
-
-register_experiment(Experiment(
-    name="synthetic-small",
-    description="Ackley and Levy in 10-D with 300 evaluations (a quick demo, 3 trials)",
-    settings=grid(PAPER_METHODS, [
-        ("Ackley-10D", "ackley", {"dim": 10}, 300),
-        ("Levy-10D", "levy", {"dim": 10}, 300),
-    ]),
-    trials=3,
-))

@@ -1,8 +1,11 @@
 """The paper-style table, plots and CSV export of an experiment's stored trials.
 
 Cells are "mean ± s.e." of the final regret over trials (s.e. = std / sqrt(n), ddof=1), as in
-the appendix tables; the paper's values are printed under ours where recorded. Plots show the
-best-so-far regret against evaluations: the median over trials with the interquartile band.
+the appendix tables; the paper's values are printed under ours where recorded. Planning
+experiments (``kind="plan"``) show the success percentage and the mean executed return instead,
+and rows the paper reports for methods lap3 does not run. Plots show the best-so-far regret (or
+return) against evaluations: the median over trials with the interquartile band; planning
+experiments also get a bar chart of success rates beside the paper's.
 """
 
 from __future__ import annotations
@@ -50,11 +53,27 @@ def cell_records(experiment: Experiment, store: ResultStore,
     return {(s.row, s.column): by_key.get(s.key, []) for s in experiment.settings}
 
 
-def summarize(experiment: Experiment, store: ResultStore) -> dict[tuple[str, str], CellStats]:
-    """Statistics of every cell with at least one stored trial."""
+def _metric(r: TrialRecord, metric: str) -> float:
+    if metric == "score":
+        return math.nan if r.score is None else float(r.score)
+    if metric == "success":
+        return 100.0 * float(r.metrics.get("success", math.nan))
+    return float(r.metrics.get(metric, math.nan))
+
+
+def summarize(experiment: Experiment, store: ResultStore,
+              metric: str = "score") -> dict[tuple[str, str], CellStats]:
+    """Statistics of every cell with at least one stored trial.
+
+    Args:
+        experiment: The experiment.
+        store: The results.
+        metric: ``"score"`` (regret, or value without an optimum), ``"success"`` (in %) or
+            another per-trial metric such as ``"return"``.
+    """
     out = {}
     for (row, col), recs in cell_records(experiment, store).items():
-        scores = np.array([np.nan if r.score is None else r.score for r in recs], dtype=float)
+        scores = np.array([_metric(r, metric) for r in recs], dtype=float)
         if scores.size == 0:
             continue
         n = int(scores.size)
@@ -83,7 +102,9 @@ def _mean_se(mean: float, se: float) -> str:
 
 def _paper(ref: Reference | None) -> str:
     """A reference value as the paper prints it."""
-    return "" if ref is None else f"{ref.mean:g} ± {ref.se:g}"
+    if ref is None:
+        return ""
+    return f"{ref.mean:g}" if math.isnan(ref.se) else f"{ref.mean:g} ± {ref.se:g}"
 
 
 def _render(header: list[str], lines: list[list[str]]) -> list[str]:
@@ -98,7 +119,10 @@ def _render(header: list[str], lines: list[list[str]]) -> list[str]:
 
 def format_table(experiment: Experiment, store: ResultStore) -> str:
     """The experiment's results as text: regret mean ± s.e. (with the paper's values), median
-    regret and median wall seconds per trial; rows are methods, columns tasks."""
+    regret and median wall seconds per trial; rows are methods, columns tasks. Planning
+    experiments: success % and mean return (± s.e.) and median wall seconds."""
+    if experiment.kind == "plan":
+        return _format_plan_table(experiment, store)
     stats = summarize(experiment, store)
     rows, cols = experiment.rows, experiment.columns
     counts = Counter(st.n for st in stats.values())
@@ -142,6 +166,54 @@ def format_table(experiment: Experiment, store: ResultStore) -> str:
     return "\n".join(out)
 
 
+def _format_plan_table(experiment: Experiment, store: ResultStore) -> str:
+    success = summarize(experiment, store, "success")
+    returns = summarize(experiment, store, "return")
+    rows, cols = experiment.display_rows, experiment.columns
+    counts = Counter(st.n for st in success.values())
+    usual = counts.most_common(1)[0][0] if counts else experiment.trials
+    has_setting = {(s.row, s.column) for s in experiment.settings}
+    run_rows = set(experiment.rows)
+
+    def cell(stats: dict[tuple[str, str], CellStats], row: str, col: str, what: str) -> str:
+        if (row, col) not in has_setting:
+            return ""
+        st = stats.get((row, col))
+        if st is None:
+            return MISSING
+        if what == "wall":
+            return f"{st.median_wall_s:.3g}"
+        return _mean_se(st.mean, st.se) + (f" [n={st.n}]" if st.n != usual else "")
+
+    src = f"; paper: {experiment.source}" if experiment.source and experiment.reference else ""
+    plural = "s" if usual != 1 else ""
+    out = [f"{experiment.name}: {experiment.description}", "",
+           f"Success %, mean ± s.e. over {usual} trial{plural} (trial i = environment seed i){src}"]
+    lines = []
+    for row in rows:
+        refs = [experiment.reference_for(row, c) for c in cols]
+        if row not in run_rows:  # a method lap3 does not run: the paper's values only
+            lines.append([f"{row} (paper only)", *(_paper(r) for r in refs)])
+            continue
+        lines.append([row, *(cell(success, row, c, "mean") for c in cols)])
+        if any(r is not None for r in refs):
+            lines.append(["  (paper)", *(_paper(r) for r in refs)])
+    out += _render(["method", *cols], lines)
+    for title, stats, what in (("Mean return of the executed plan, ± s.e.", returns, "mean"),
+                               ("Median wall seconds per trial", success, "wall")):
+        out += ["", title]
+        out += _render(["method", *cols], [[row, *(cell(stats, row, c, what) for c in cols)]
+                                           for row in experiment.rows])
+    n_stored = sum(st.n for st in success.values())
+    out += ["", f"{n_stored} trials stored; {MISSING} = no results yet"
+            + (f"; [n=k] = cell with k trials (others have {usual})" if len(counts) > 1 else "")]
+    failed = store.failures(experiment.name)
+    if failed:
+        out.append(f"{len(failed)} trial(s) failed and are not in the table; rerun the "
+                   "experiment to retry them")
+    return "\n".join(out)
+
+
 def print_table(experiment: Experiment, store: ResultStore) -> None:
     """Print :func:`format_table`."""
     print(format_table(experiment, store))
@@ -171,6 +243,9 @@ def _import_matplotlib() -> Any:
 def write_plots(experiment: Experiment, store: ResultStore, outdir: str | Path) -> list[Path]:
     """Write one PNG per task column: best-so-far regret vs evaluations, one line per method
     (median over trials) with its interquartile band, log y axis.
+
+    Planning experiments: the best-so-far return (linear axis), and ``success.png``, the
+    success % per task and method (± s.e.) beside the paper's values (hatched).
 
     Returns:
         The files written (columns without stored trials are skipped).
@@ -203,7 +278,8 @@ def write_plots(experiment: Experiment, store: ResultStore, outdir: str | Path) 
         if log:
             ax.set_yscale("log")
         ax.set_xlabel("evaluations")
-        ax.set_ylabel("best-so-far regret" if log else "best-so-far value")
+        ax.set_ylabel("best-so-far regret" if log else "best-so-far return"
+                      if experiment.kind == "plan" else "best-so-far value")
         ax.set_title(f"{experiment.name}: {col} (median, IQR band)")
         ax.grid(True, which="major", alpha=0.3)
         ax.legend(fontsize="small")
@@ -212,12 +288,48 @@ def write_plots(experiment: Experiment, store: ResultStore, outdir: str | Path) 
         path = outdir / f"{_slug(col)}.png"
         fig.savefig(path)
         written.append(path)
+    if experiment.kind == "plan":
+        bars = _success_bars(experiment, store, outdir, Figure, FigureCanvasAgg)
+        if bars is not None:
+            written.append(bars)
     return written
+
+
+def _success_bars(experiment: Experiment, store: ResultStore, outdir: Path, figure_cls: Any,
+                  canvas_cls: Any) -> Path | None:
+    stats = summarize(experiment, store, "success")
+    if not stats:
+        return None
+    rows, cols = experiment.rows, experiment.columns
+    fig = figure_cls(figsize=(max(6.4, 1.6 * len(cols) * max(1, len(rows)) / 3), 4.4), dpi=100)
+    canvas_cls(fig)
+    ax = fig.add_subplot()
+    width = 0.8 / max(1, len(rows))
+    x = np.arange(len(cols))
+    for i, row in enumerate(rows):
+        means = [stats[(row, c)].mean if (row, c) in stats else np.nan for c in cols]
+        ses = [stats[(row, c)].se if (row, c) in stats else np.nan for c in cols]
+        pos = x - 0.4 + (i + 0.5) * width
+        ax.bar(pos, means, width * 0.9, yerr=np.nan_to_num(ses), label=row, capsize=2)
+        refs = [experiment.reference_for(row, c) for c in cols]
+        paper = [r.mean if r is not None else np.nan for r in refs]
+        if not all(np.isnan(paper)):
+            ax.scatter(pos, paper, marker="_", s=200, color="black", linewidths=2, zorder=3)
+    ax.set_xticks(x, cols)
+    ax.set_ylim(0, 100)
+    ax.set_ylabel("success %")
+    ax.set_title(f"{experiment.name}: success % (bars: lap3, dashes: paper)")
+    ax.legend(fontsize="small", ncol=2)
+    fig.tight_layout()
+    outdir.mkdir(parents=True, exist_ok=True)
+    path = outdir / "success.png"
+    fig.savefig(path)
+    return path
 
 
 CSV_FIELDS = ("experiment", "row", "column", "task", "task_kwargs", "method", "options",
               "budget", "seed", "value", "regret", "nfev", "wall_s", "created", "lap3_version",
-              "setting_key")
+              "setting_key", "metrics")
 
 
 def write_csv(experiment: Experiment, store: ResultStore, path: str | Path) -> int:
@@ -243,5 +355,6 @@ def write_csv(experiment: Experiment, store: ResultStore, path: str | Path) -> i
                 "budget": c.get("budget"), "seed": r.seed, "value": r.value,
                 "regret": r.regret, "nfev": r.nfev, "wall_s": r.wall_s, "created": r.created,
                 "lap3_version": r.versions.get("lap3"), "setting_key": r.setting_key,
+                "metrics": json.dumps(r.metrics, sort_keys=True),
             })
     return len(recs)

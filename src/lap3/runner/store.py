@@ -5,7 +5,8 @@ Each trial is committed as soon as it finishes (WAL journal), so an interrupted 
 most the trials in flight and a rerun skips everything already stored; inserting a trial twice
 is a no-op. Traces (best-so-far regret after each evaluation) are stored as zlib-compressed
 little-endian float32 bytes: about 4 bytes per evaluation before compression, far less after,
-since a best-so-far curve is mostly flat.
+since a best-so-far curve is mostly flat. Named per-trial metrics (planning: success, executed
+return) are a JSON object per trial.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import sqlite3
 import zlib
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from functools import cache
 from importlib import metadata
@@ -28,7 +29,8 @@ from lap3.space import FloatArray
 
 DEFAULT_DB = "lap3_results.sqlite"
 TRACE_FORMAT = "f4-zlib"
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+"""2 added ``trials.metrics``; version-1 files are upgraded in place when opened."""
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS trials (
@@ -47,6 +49,7 @@ CREATE TABLE IF NOT EXISTS trials (
     wall_s REAL NOT NULL,
     versions TEXT NOT NULL,
     created TEXT NOT NULL,
+    metrics TEXT NOT NULL DEFAULT '{}',
     UNIQUE (experiment, setting_key, seed)
 );
 CREATE TABLE IF NOT EXISTS failures (
@@ -105,6 +108,7 @@ class TrialRecord:
         wall_s: Wall-clock seconds of the trial.
         versions: Package versions it ran with.
         created: UTC timestamp (ISO 8601).
+        metrics: Named per-trial numbers (planning: ``success`` 0/1, ``return``).
     """
 
     experiment: str
@@ -120,6 +124,7 @@ class TrialRecord:
     wall_s: float
     versions: dict[str, Any]
     created: str
+    metrics: dict[str, float] = field(default_factory=dict)
 
     @property
     def score(self) -> float | None:
@@ -148,10 +153,20 @@ class ResultStore:
             self._con.execute("INSERT OR IGNORE INTO meta VALUES ('schema_version', ?)",
                               (str(SCHEMA_VERSION),))
         row = self._con.execute("SELECT value FROM meta WHERE key='schema_version'").fetchone()
+        if int(row[0]) == 1:
+            self._upgrade_from_1()
+            row = (SCHEMA_VERSION,)
         if int(row[0]) != SCHEMA_VERSION:
             self.close()
             raise ValueError(f"{self.path}: results schema version {row[0]}, this lap3 reads "
                              f"{SCHEMA_VERSION}; use another --db")
+
+    def _upgrade_from_1(self) -> None:
+        with self._tx() as con:
+            cols = {r[1] for r in con.execute("PRAGMA table_info(trials)")}
+            if "metrics" not in cols:
+                con.execute("ALTER TABLE trials ADD COLUMN metrics TEXT NOT NULL DEFAULT '{}'")
+            con.execute("UPDATE meta SET value=? WHERE key='schema_version'", (str(SCHEMA_VERSION),))
 
     # -- lifecycle ---------------------------------------------------------------------------
     def close(self) -> None:
@@ -172,8 +187,8 @@ class ResultStore:
     # -- writing -----------------------------------------------------------------------------
     def add_trial(self, experiment: str, setting_key: str, seed: int, *, row: str, column: str,
                   config: dict[str, Any], value: float | None, regret: float | None, nfev: int,
-                  trace: FloatArray, wall_s: float,
-                  versions: dict[str, Any] | None = None) -> bool:
+                  trace: FloatArray, wall_s: float, versions: dict[str, Any] | None = None,
+                  metrics: dict[str, float] | None = None) -> bool:
         """Store one finished trial and commit; clears a failure recorded for it.
 
         Returns:
@@ -186,12 +201,13 @@ class ResultStore:
             cur = con.execute(
                 "INSERT OR IGNORE INTO trials (experiment, setting_key, seed, row_label, "
                 "column_label, config, value, regret, nfev, trace, trace_format, wall_s, "
-                "versions, created) VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?)",
+                "versions, created, metrics) VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)",
                 (experiment, setting_key, int(seed), row, column,
                  json.dumps(config, sort_keys=True), num(value), num(regret), int(nfev),
                  encode_trace(trace), TRACE_FORMAT, float(wall_s),
                  json.dumps(versions if versions is not None else package_versions()),
-                 _now()))
+                 _now(), json.dumps({k: float(v) for k, v in (metrics or {}).items()},
+                                    sort_keys=True)))
             con.execute("DELETE FROM failures WHERE experiment=? AND setting_key=? AND seed=?",
                         (experiment, setting_key, int(seed)))
             return cur.rowcount == 1
@@ -231,7 +247,7 @@ class ResultStore:
             with_trace: Decode the traces (False leaves empty arrays, for speed).
         """
         sql = ("SELECT experiment, setting_key, seed, row_label, column_label, config, value, "
-               "regret, nfev, trace, trace_format, wall_s, versions, created FROM trials "
+               "regret, nfev, trace, trace_format, wall_s, versions, created, metrics FROM trials "
                "WHERE experiment=?")
         args: tuple[Any, ...] = (experiment,)
         if setting_key is not None:
@@ -243,7 +259,8 @@ class ResultStore:
                 experiment=r[0], setting_key=r[1], seed=int(r[2]), row=r[3], column=r[4],
                 config=json.loads(r[5]), value=r[6], regret=r[7], nfev=int(r[8]),
                 trace=decode_trace(r[9], r[10]) if with_trace else np.empty(0),
-                wall_s=float(r[11]), versions=json.loads(r[12]), created=r[13]))
+                wall_s=float(r[11]), versions=json.loads(r[12]), created=r[13],
+                metrics=json.loads(r[14])))
         return out
 
     def failures(self, experiment: str) -> list[tuple[str, int, str]]:
