@@ -1,5 +1,7 @@
 # lap3 - all set-up is done by these targets; nothing is installed by hand.
-#   make demo   create .venv, install lap3, run the synthetic demo (table + PNG plots)
+#   make demo   create .venv, install lap3, plan MazeS3 (seed 0) with LaP3: success, return,
+#               time, and the path picture lap3_out/MazeS3_seed0.png
+#   make demo-synthetic  the synthetic table demo (table + PNG curves)
 #   make test   create .venv, install lap3 with dev tools, run ruff, mypy and the test suite
 #   make bench  run the synthetic benchmark against pycma and nevergrad (slow)
 PYTHON ?= python3
@@ -9,7 +11,7 @@ export OMP_NUM_THREADS := 1
 export OPENBLAS_NUM_THREADS := 1
 export MKL_NUM_THREADS := 1
 
-.PHONY: demo test lint bench clean
+.PHONY: demo demo-synthetic test lint bench bench-nav clean
 
 $(BIN)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -22,6 +24,10 @@ $(BIN)/.installed-bench: $(BIN)/.installed
 	touch $@
 
 demo: $(BIN)/.installed
+	mkdir -p lap3_out
+	$(BIN)/lap3 plan MazeS3 --seed 0 --preset recommended --progress --out lap3_out/MazeS3_seed0.png
+
+demo-synthetic: $(BIN)/.installed
 	$(BIN)/lap3 bench synthetic-small --trials 3
 	$(BIN)/lap3 report synthetic-small
 
@@ -34,6 +40,9 @@ test: lint
 
 bench: $(BIN)/.installed-bench
 	$(BIN)/python benchmarks/bench_synthetic.py
+
+bench-nav: $(BIN)/.installed
+	$(BIN)/python benchmarks/bench_nav.py --seeds 64
 
 clean:
 	rm -rf $(VENV) lap3_results.sqlite* lap3_out .pytest_cache .mypy_cache .ruff_cache

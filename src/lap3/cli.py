@@ -147,6 +147,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--method", default="lap3", help="optimiser name (default lap3)")
     p.add_argument("--budget", type=_positive_int, default=2000,
                    help="rollouts (default 2000)")
+    p.add_argument("--batch-size", type=_positive_int, default=20, metavar="Q",
+                   help="candidate plans simulated per optimiser ask (default: 20)")
     p.add_argument("--preset", choices=("paper", "recommended"), default="paper",
                    help="LaP3 options: the authors' (default) or lap3's recommended")
     p.add_argument("--latent", choices=("cnn", "positions", "none"), default=None,
@@ -239,7 +241,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
         task, _ = nav_objective(args.task, args.seed, latent=latent)
         planner = Planner(args.method, horizon=task.horizon, action_dim=task.action_dim,
                           evaluate=task.evaluate, budget=args.budget, sigma0=task.sigma0,
-                          seed=args.seed, progress=_show_progress(args.progress), **options)
+                          seed=args.seed, batch_size=args.batch_size,
+                          progress=_show_progress(args.progress), **options)
     except ImportError as exc:
         raise UsageError(f"navigation tasks unavailable: {exc}") from exc
     except ValueError as exc:

@@ -107,6 +107,11 @@ class RunSummary:
 
 
 # -- one trial -------------------------------------------------------------------------------
+
+PLAN_BATCH = 20
+"""Candidates per ask in planning trials: rollouts are simulated 20 at a time (the budget and
+the search are unchanged in kind; the authors' loop evaluated one candidate per iteration)."""
+
 def run_trial(job: Job) -> TrialOutcome:
     """Run one trial in this process: ``minimize(task, task.space, budget, method, seed)``, or
     for a :class:`PlanningTask` (built for environment seed ``job.seed``), a planning trial."""
@@ -134,7 +139,7 @@ def run_planning_trial(job: Job, task: PlanningTask) -> TrialOutcome:
     s = job.setting
     planner = Planner(s.method, horizon=int(task.horizon), action_dim=int(task.action_dim),
                       evaluate=task.evaluate, budget=s.budget, sigma0=float(task.space.sigma0),
-                      seed=job.seed, **dict(s.options))
+                      seed=job.seed, batch_size=PLAN_BATCH, **dict(s.options))
     plan = planner.plan(task.initial_state())
     res = planner.last_result
     assert res is not None
