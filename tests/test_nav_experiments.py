@@ -48,7 +48,8 @@ def test_bad_task_and_latent() -> None:
     with pytest.raises(ValueError, match="latent"):
         NavObjective("MazeS3", 0, latent="pixels")
     assert method_preset("lap3", "SelectObj")["cp"] == 4.0
-    assert method_preset("lap3", "MazeS3", "recommended")["persist"] is True
+    rec = method_preset("lap3", "MazeS3", "recommended")
+    assert rec["persist"] is False and rec["normalize"] is True
     assert method_preset("cem", "MazeS3") == {"sigma": 8.0}
 
 

@@ -42,11 +42,12 @@ PAPER_LAP3: dict[str, Any] = dict(
     normalize=False, node_value="max", latent="features", sigma_min=1.0, persist=False)
 """LaP3 as the authors ran it on MiniWorld (cp: use :func:`paper_lap3` for SelectObj's 4)."""
 
-RECOMMENDED_LAP3: dict[str, Any] = {**PAPER_LAP3, "persist": True, "normalize": True, "cp": 0.5}
-"""lap3's setting for these tasks: CMA-ES runs persist across selections, values normalised by
-their observed range so one Cp serves every task. Cp 0.5 was the best of {0.2, 0.5} in a quick
-check (seeds 0-3, 2000 rollouts; success on MazeS3 / FourRooms / SelectObj: 3/4, 4/4, 1/4 vs
-3/4, 3/4, 0/4 for Cp 0.2 and for the paper preset) -- too few seeds to call it settled."""
+RECOMMENDED_LAP3: dict[str, Any] = {**PAPER_LAP3, "persist": False, "normalize": True, "cp": 0.5}
+"""lap3's setting for these tasks: the authors' fresh warm-started CMA-ES draw per selection, values
+normalised by their observed range so one Cp serves every task (Cp 0.5, from a 4-seed check).
+Persistent CMA-ES runs (``persist=True``) were measured worse here: in 432-500 dimensions with
+2000 rollouts a run's step size hardly shrinks, while the warm start from a leaf's best samples
+refines around them (16 seeds, CNN latent: FourRooms 0 % with persist vs 62.5 % without)."""
 
 BASELINE_SIGMAS = (1.0, 2.0, 4.0, 8.0)
 """The sigma grid of appendix G for CEM and CMA-ES."""
