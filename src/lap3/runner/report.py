@@ -155,14 +155,7 @@ def format_table(experiment: Experiment, store: ResultStore) -> str:
         out += ["", title]
         out += _render(["method", *cols], [[row, *(cell(row, c, what) for c in cols)]
                                            for row in rows])
-    n_stored = sum(st.n for st in stats.values())
-    out += ["", f"{n_stored} trials stored; {MISSING} = no results yet"
-            + (f"; [n=k] = cell with k trials (others have {usual})"
-               if len(counts) > 1 else "")]
-    failed = store.failures(experiment.name)
-    if failed:
-        out.append(f"{len(failed)} trial(s) failed and are not in the table; rerun the "
-                   "experiment to retry them")
+    out += _footer(experiment, store, stats, counts, usual)
     return "\n".join(out)
 
 
@@ -204,14 +197,21 @@ def _format_plan_table(experiment: Experiment, store: ResultStore) -> str:
         out += ["", title]
         out += _render(["method", *cols], [[row, *(cell(stats, row, c, what) for c in cols)]
                                            for row in experiment.rows])
-    n_stored = sum(st.n for st in success.values())
-    out += ["", f"{n_stored} trials stored; {MISSING} = no results yet"
-            + (f"; [n=k] = cell with k trials (others have {usual})" if len(counts) > 1 else "")]
+    out += _footer(experiment, store, success, counts, usual)
+    return "\n".join(out)
+
+
+def _footer(experiment: Experiment, store: ResultStore, stats: dict[tuple[str, str], CellStats],
+            counts: Counter[int], usual: int) -> list[str]:
+    """The lines under a table: trials stored, the [n=k] legend, failed trials."""
+    n_stored = sum(st.n for st in stats.values())
+    out = ["", f"{n_stored} trials stored; {MISSING} = no results yet"
+           + (f"; [n=k] = cell with k trials (others have {usual})" if len(counts) > 1 else "")]
     failed = store.failures(experiment.name)
     if failed:
         out.append(f"{len(failed)} trial(s) failed and are not in the table; rerun the "
                    "experiment to retry them")
-    return "\n".join(out)
+    return out
 
 
 def print_table(experiment: Experiment, store: ResultStore) -> None:
