@@ -181,3 +181,27 @@ def test_bad_frames_raise() -> None:
         feat.encode(np.zeros((2, 3, 60, 81, 3), np.uint8))
     with pytest.raises(ValueError, match="encode_rollouts"):
         feat.encode_rollouts(np.zeros((1, 3, 2)), np.zeros((1, 3)), None)
+
+
+def test_nav_authors_latent_wired_through_objective() -> None:
+    """latent "cnn-authors": pose features from the objective, the re-rendering latent by name."""
+    import lap3
+    from lap3.latent import is_latent_name
+    from lap3.tasks.nav import nav_objective
+
+    obj, info = nav_objective("MazeS3", 3, "cnn-authors")
+    assert obj.partition_latent == "nav-cnn-authors:MazeS3:3"
+    assert is_latent_name(obj.partition_latent) and not is_latent_name("nope:MazeS3:3")
+    rng = np.random.default_rng(0)
+    X = rng.normal(0, 8, (6, obj.dim))
+    _, poses = obj(X)
+    assert poses is not None and poses.shape == (6, 4 * 11)
+    lat = make_latent(obj.partition_latent, True)
+    lat.fit(X, poses)
+    Z = lat.transform(X, poses)
+    ref = lc.AuthorsCNNLatent(seed=3, layout=obj.layout)
+    ref.fit(X, poses)
+    assert Z.shape == (6, 960) and np.allclose(Z, ref.transform(X, poses))
+    res = lap3.maximize(obj, info["space"], 60, method="lap3", seed=0, vectorized=True, batch_size=20,
+                        n_init=20, leaf_size=8, repartition_every=20, latent=obj.partition_latent)
+    assert res.nfev == 60 and np.isfinite(res.fun)

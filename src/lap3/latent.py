@@ -122,10 +122,25 @@ def available_latents() -> list[str]:
     return ["auto", *sorted(_LATENTS)]
 
 
+def is_latent_name(name: str) -> bool:
+    """Whether ``name`` is ``"auto"``, a registered name, or ``"registered:arg:..."``.
+
+    The ``name:arg`` form passes string arguments to the factory (e.g. the navigation latent
+    ``"nav-cnn-authors:MazeS3:0"`` needs the task and seed to re-render frames), so that a
+    configuration stays a plain string, serialisable in checkpoints.
+    """
+    return name == "auto" or name.split(":", 1)[0] in _LATENTS
+
+
 def make_latent(name: str, has_features: bool, **kwargs: Any) -> LatentMap:
-    """Build a latent map; ``"auto"`` means the features when told, else x itself."""
+    """Build a latent map; ``"auto"`` means the features when told, else x itself.
+
+    ``"base:a:b"`` calls the factory registered as ``base`` with positional arguments
+    ``("a", "b")`` (see :func:`is_latent_name`).
+    """
     if name == "auto":
         name = "features" if has_features else "x"
-    if name not in _LATENTS:
+    base, *args = name.split(":")
+    if base not in _LATENTS:
         raise ValueError(f"latent: unknown latent map {name!r}; choose from {', '.join(available_latents())}")
-    return _LATENTS[name](**kwargs)
+    return _LATENTS[base](*args, **kwargs)

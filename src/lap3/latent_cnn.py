@@ -393,4 +393,14 @@ def positions_features(positions: FloatArray, alive: NDArray[np.bool_] | None, e
 
 register_latent("cnn", lambda **kw: CNNLatent())
 register_latent("cnn-authors", lambda **kw: AuthorsCNNLatent())
+
+
+def _nav_authors_latent(task: str, seed: str, **kw: Any) -> AuthorsCNNLatent:
+    from lap3.envs.nav.layouts import make_layout
+
+    return AuthorsCNNLatent(seed=int(seed), layout=make_layout(task, int(seed)))
+
+
+register_latent("nav-cnn-authors", _nav_authors_latent)
+"""``"nav-cnn-authors:TASK:SEED"``: the authors' latent on pose features of that navigation episode."""
 register_latent("positions", lambda **kw: FeatureLatent())  # the told positions_features, as they are

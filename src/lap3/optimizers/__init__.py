@@ -4,8 +4,9 @@ from lap3.optimizers.cem import CEM
 from lap3.optimizers.cmaes import CMAES
 from lap3.optimizers.random_search import RandomSearch
 from lap3.optimizers.voo import VOO
+from lap3.optimizers.voot import VOOT, RandDOOT
 
-__all__ = ["CEM", "CMAES", "RandomSearch", "VOO"]
+__all__ = ["CEM", "CMAES", "RandDOOT", "RandomSearch", "VOO", "VOOT"]
 from lap3.optimizers.lap3 import LaMCTS, LaP3  # noqa: E402
 
 __all__ += ["LaMCTS", "LaP3"]

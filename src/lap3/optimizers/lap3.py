@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from lap3.base import IntArray, Optimizer, register
-from lap3.latent import LatentMap, available_latents, make_latent
+from lap3.latent import LatentMap, available_latents, is_latent_name, make_latent
 from lap3.partition.split import SplitConfig
 from lap3.partition.tree import Node, PartitionTree
 from lap3.partition.ucb import select_leaf
@@ -130,7 +130,7 @@ class LaP3Config:
             raise ValueError(f"node_value: expected 'max' or 'mean', got {self.node_value!r}")
         if self.sampler not in ("cmaes", "uniform"):
             raise ValueError(f"sampler: expected 'cmaes' or 'uniform', got {self.sampler!r}")
-        if self.latent not in available_latents():
+        if not is_latent_name(self.latent):
             raise ValueError(f"latent: unknown {self.latent!r}; choose from {', '.join(available_latents())}")
         if self.popsize is not None:
             pos_int("popsize", 2)

@@ -108,6 +108,10 @@ class RunSummary:
 
 # -- one trial -------------------------------------------------------------------------------
 
+TASK_LATENT = "task"
+"""An option ``latent="task"`` in a planning setting is replaced by the task's own
+``partition_latent`` (e.g. ``"nav-cnn-authors:MazeS3:7"``, which depends on the trial's seed)."""
+
 PLAN_BATCH = 20
 """Candidates per ask in planning trials: rollouts are simulated 20 at a time (the budget and
 the search are unchanged in kind; the authors' loop evaluated one candidate per iteration)."""
@@ -137,9 +141,12 @@ def run_planning_trial(job: Job, task: PlanningTask) -> TrialOutcome:
     rollout; ``metrics`` holds the task's outcome (``success``, ``return``, ...).
     """
     s = job.setting
+    options = dict(s.options)
+    if options.get("latent") == TASK_LATENT:
+        options["latent"] = str(task.partition_latent)  # type: ignore[attr-defined]
     planner = Planner(s.method, horizon=int(task.horizon), action_dim=int(task.action_dim),
                       evaluate=task.evaluate, budget=s.budget, sigma0=float(task.space.sigma0),
-                      seed=job.seed, batch_size=PLAN_BATCH, **dict(s.options))
+                      seed=job.seed, batch_size=PLAN_BATCH, **options)
     plan = planner.plan(task.initial_state())
     res = planner.last_result
     assert res is not None

@@ -8,6 +8,10 @@ Each candidate is rolled out from the episode's initial state by the vectorised 
 * ``"cnn"``: top-down frames every 20 steps (:func:`lap3.envs.nav.render.rollout_frames`)
   through the paper's untrained random CNN, seeded by the environment seed
   (:class:`lap3.latent_cnn.CNNFeaturizer`, 960 values; encoded once per rollout, SPEC 5);
+* ``"cnn-authors"``: the poses the same frames are drawn from
+  (:func:`lap3.envs.nav.render.pose_features`), for the authors' latent CNN(|frames - batch
+  mean|), which re-renders and re-encodes every sample at each rebuild (the paper's exact
+  latent, for the ablation; see :attr:`NavObjective.partition_latent`);
 * ``"positions"``: the agent's positions at the same frames (a cheap, rendering-free latent);
 * ``"none"``: no features (partition on x).
 
@@ -32,7 +36,7 @@ SIGMA_INIT = 8.0
 """Prior standard deviation of every action coordinate (authors: sigma_init 8 on MiniWorld)."""
 FRAME_EVERY = 20
 """Steps between frames for the latent (SPEC 2.1)."""
-LATENTS = ("cnn", "positions", "none")
+LATENTS = ("cnn", "cnn-authors", "positions", "none")
 
 PAPER_CP = {"MazeS3": 2.0, "FourRooms": 2.0, "SelectObj": 4.0}
 """The authors' Cp per task (appendix F.5: 2, and 4 for SelectObj)."""
@@ -172,10 +176,28 @@ class NavObjective:
         st = self.initial_state() if state is None else state
         return self.sim.rollout(st, self.actions(X), record_every=FRAME_EVERY)
 
+    @property
+    def partition_latent(self) -> str:
+        """The LaP3 ``latent`` option that partitions on this objective's features.
+
+        ``"features"`` for the cached CNN and the positions; for ``"cnn-authors"`` the latent map
+        ``"nav-cnn-authors:TASK:SEED"`` that re-renders this episode's frames; ``"x"`` without
+        features.
+        """
+        if self.latent == "cnn-authors":
+            import lap3.latent_cnn  # noqa: F401  (registers the latent)
+
+            return f"nav-cnn-authors:{self.task}:{self.seed}"
+        return "x" if self.latent == "none" else "features"
+
     def features(self, ro: Any) -> FloatArray | None:
         """Latent features of a rollout, (B, k), or None for ``latent="none"``."""
         if self.latent == "none":
             return None
+        if self.latent == "cnn-authors":
+            from lap3.envs.nav.render import pose_features
+
+            return np.asarray(pose_features(ro.positions, ro.headings, ro.alive, every=FRAME_EVERY), float)
         if self.latent == "positions":
             from lap3.latent_cnn import positions_features
 
