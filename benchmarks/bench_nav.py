@@ -25,44 +25,63 @@ import numpy as np  # noqa: E402
 
 PAPER = {  # table 5 (success %, 256 trials)
     "lap3-paper": (57.0, 89.1, 45.3), "cem": (25.0, 69.9, 0.4), "cmaes": (23.8, 79.7, 1.2),
-    "random": (0.4, 0.0, 3.1), "lamcts": (23.4, 20.3, 0.8),
+    "random": (0.4, 0.0, 3.1), "lamcts": (23.4, 20.3, 0.8), "voot": (26.2, 0.0, 0.0),
+    "randdoot": (25.0, 0.0, 0.0),
 }
 TASKS = ("MazeS3", "FourRooms", "SelectObj")
-METHODS = ("lap3", "lap3-paper", "cem", "cmaes", "random", "lamcts")
+METHODS = ("lap3", "lap3-paper", "cem", "cmaes", "random", "lamcts", "voot", "randdoot")
+"""Labels: a registered method with its navigation preset; ``lap3`` is the recommended preset,
+``lap3-paper`` the authors'. Suffixes: ``-ar`` searches AR(1)-correlated action coordinates
+(rho = AR_RHO, :class:`lap3.action_noise.AR1Actions`), ``-s<sigma>`` sets CEM/CMA-ES's sigma,
+``-pos`` partitions on the agent's positions instead of the CNN."""
+AR_RHO = 0.9
 BUDGET = 2000
 BATCH = 20  # candidates per ask: rollouts are simulated in batches
 
 
-def method_options(label: str, task: str) -> tuple[str, dict[str, Any], str]:
-    """(registered method, options, latent of the objective) of a table row."""
+def method_options(label: str, task: str) -> tuple[str, dict[str, Any], str, float]:
+    """(registered method, options, latent of the objective, action correlation) of a label."""
     from lap3.tasks.nav import method_preset
 
-    if label == "lap3":
-        return "lap3", method_preset("lap3", task, "recommended"), "cnn"
-    if label == "lap3-paper":
-        return "lap3", method_preset("lap3", task, "paper"), "cnn"
-    return label, method_preset(label, task), "none"
+    parts = label.split("-")
+    base, mods = parts[0], parts[1:]
+    rho = AR_RHO if "ar" in mods else 0.0
+    if base == "lap3":
+        preset = "paper" if "paper" in mods else "recommended"
+        latent = "positions" if "pos" in mods else "cnn"
+        return "lap3", method_preset("lap3", task, preset), latent, rho
+    opts = method_preset(base, task)
+    for m in mods:
+        if m.startswith("s") and m[1:].replace(".", "").isdigit():
+            opts["sigma"] = float(m[1:])
+    return base, opts, "none", rho
 
 
 def one(task: str, label: str, seed: int) -> dict[str, Any]:
     import lap3
     import lap3.optimizers  # noqa: F401
+    from lap3.action_noise import AR1Actions
     from lap3.tasks.nav import nav_objective
 
-    method, opts, latent = method_options(label, task)
+    method, opts, latent, rho = method_options(label, task)
     obj, info = nav_objective(task, seed, latent)
+    basis = AR1Actions(obj.horizon, obj.action_dim, rho)  # identity for rho = 0
+
+    def f(U: Any) -> Any:
+        return obj(basis.to_actions(U))
+
     t0 = time.perf_counter()
-    res = lap3.maximize(obj, info["space"], BUDGET, method=method, seed=seed, vectorized=True,
+    res = lap3.maximize(f, info["space"], BUDGET, method=method, seed=seed, vectorized=True,
                         batch_size=BATCH, **opts)
     wall = time.perf_counter() - t0
-    out = obj.outcome(res.x)
+    out = obj.outcome(basis.to_actions(res.x[None]))
     return {"task": task, "method": label, "seed": seed, "success": out["success"],
             "return": out["return"], "wall": wall}
 
 
 def table(rows: list[dict[str, Any]], methods: list[str], tasks: list[str]) -> None:
     print(f"\nsuccess % ± s.e. (mean return) over environment seeds; budget {BUDGET}; paper = table 5")
-    print(f"{'method':11s}" + "".join(f"{t:>30s}" for t in tasks) + f"{'median s/trial':>16s}")
+    print(f"{'method':15s}" + "".join(f"{t:>30s}" for t in tasks) + f"{'median s/trial':>16s}")
     for m in methods:
         cells = []
         walls = []
@@ -78,7 +97,7 @@ def table(rows: list[dict[str, Any]], methods: list[str], tasks: list[str]) -> N
             paper = PAPER.get(m, (None,) * 3)[TASKS.index(t)]
             ptxt = f" [{paper}]" if paper is not None else ""
             cells.append(f"{s.mean():5.1f} ± {se:4.1f} ({ret:6.2f}) n={len(s)}{ptxt}".rjust(30))
-        print(f"{m:11s}" + "".join(cells) + f"{np.median(walls) if walls else float('nan'):16.2f}")
+        print(f"{m:15s}" + "".join(cells) + f"{np.median(walls) if walls else float('nan'):16.2f}")
 
 
 def speed() -> None:

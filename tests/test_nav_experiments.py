@@ -87,4 +87,4 @@ def test_bench_table5_subset(capsys: pytest.CaptureFixture[str], tmp_path: Path)
                  "--workers", "1", "--db", str(tmp_path / "r.sqlite"), "--no-progress"])
     out, err = capsys.readouterr()
     assert code == 0, err
-    assert "CEM" in out and "69.9 ± 2.9" in out and "VOOT (paper only)" in out
+    assert "CEM" in out and "69.9 ± 2.9" in out and "PPO (paper only)" in out

@@ -154,8 +154,8 @@ def test_navigation_tables_are_registered() -> None:
 
     t5 = get_experiment("table5")
     assert t5.kind == "plan" and t5.trials == 256 and t5.columns == ["MazeS3", "FourRooms", "SelectObj"]
-    assert t5.rows == ["LaP3", "LaMCTS", "CMA-ES", "CEM", "RS"]
-    assert t5.display_rows[5:] == ["VOOT", "RandDOOT", "iLQR", "PPO"]
+    assert t5.rows == ["LaP3", "LaMCTS", "CMA-ES", "CEM", "RS", "VOOT", "RandDOOT"]
+    assert t5.display_rows[7:] == ["iLQR", "PPO"]
     assert all(s.budget == 2000 for s in t5.settings)
     lap3 = {s.column: dict(s.options) for s in t5.settings if s.row == "LaP3"}
     assert lap3["SelectObj"]["cp"] == 4.0 and lap3["MazeS3"]["cp"] == 2.0
@@ -172,6 +172,8 @@ def test_navigation_tables_are_registered() -> None:
     assert t11.reference_for("LaP3 Cp=2", "SelectObj").mean == 23.1  # type: ignore[union-attr]
     assert get_experiment("table16").reference_for("LaP3-nolatent", "MazeS3").mean == 26.6  # type: ignore[union-attr]
     assert get_experiment("table12").reference_for("LaP3-mean", "SelectObj").mean == 16.0  # type: ignore[union-attr]
+    corr = get_experiment("nav-correlated")
+    assert all(dict(s.options)["action_corr"] == 0.9 for s in corr.settings)
     small = get_experiment("nav-small")
     assert small.trials == 2 and all(s.budget == 200 for s in small.settings)
 
@@ -181,4 +183,4 @@ def test_select_keeps_paper_only_rows() -> None:
 
     sub = get_experiment("table5").select(methods=["cem"], tasks=["MazeS3"])
     assert sub.rows == ["CEM"] and sub.columns == ["MazeS3"]
-    assert sub.display_rows == ["CEM", "VOOT", "RandDOOT", "iLQR", "PPO"]
+    assert sub.display_rows == ["CEM", "iLQR", "PPO"]

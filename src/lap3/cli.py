@@ -150,7 +150,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--batch-size", type=_positive_int, default=20, metavar="Q",
                    help="candidate plans simulated per optimiser ask (default: 20)")
     p.add_argument("--preset", choices=("paper", "recommended"), default="paper",
-                   help="LaP3 options: the authors' (default) or lap3's recommended")
+                   help="the authors' options (default) or lap3's recommended ones (LaP3's "
+                        "normalised UCB; for every method, AR(1)-correlated action coordinates)")
     p.add_argument("--latent", choices=("cnn", "positions", "none"), default=None,
                    help="rollout features (default: cnn for lap3, none for the others)")
     p.add_argument("-o", "--option", type=parse_option, action="append", metavar="KEY=VALUE",
@@ -231,11 +232,12 @@ def cmd_minimize(args: argparse.Namespace) -> int:
 def cmd_plan(args: argparse.Namespace) -> int:
     """``lap3 plan``."""
     from lap3.planner import Planner
-    from lap3.tasks.nav import method_preset, nav_objective
+    from lap3.tasks.nav import method_preset, nav_objective, planner_options
 
     latent = args.latent or ("cnn" if args.method == "lap3" else "none")
     try:
-        options = {**method_preset(args.method, args.task, args.preset), **_options(args.option)}
+        options = {**method_preset(args.method, args.task, args.preset), **planner_options(args.preset),
+                   **_options(args.option)}
         if latent == "none" and options.get("latent") == "features":
             options["latent"] = "x"  # no features to partition on
         task, _ = nav_objective(args.task, args.seed, latent=latent)

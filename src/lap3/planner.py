@@ -14,6 +14,11 @@ warm-started from the previous plan shifted by k and padded with zeros: the shif
 prior's centre x0 (so CEM and CMA-ES start their mean there, LaP3 and RS draw their initial
 samples around it) and, with ``warm_start_eval=True``, it is also evaluated first (one evaluation
 of the budget), so a replan never returns a worse plan than the one it replaces.
+
+``action_corr=rho > 0`` makes the optimiser search time-correlated coordinates instead of the
+actions themselves (:class:`lap3.action_noise.AR1Actions`): every candidate the optimiser
+proposes is decoded to actions before ``evaluate`` sees it, plans and warm starts are given in
+actions, so nothing outside the planner changes. ``rho = 0`` (default) is the paper's setting.
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.optimize import OptimizeResult
 
+from lap3.action_noise import AR1Actions
 from lap3.base import Optimizer, get_optimizer_class, make_config, make_optimizer
 from lap3.minimize import Callback, _split_output, maximize
 from lap3.space import FloatArray, Space
@@ -56,6 +62,8 @@ class Planner:
             ``SeedSequence(seed, spawn_key=(j,))``, so runs are reproducible per seed.
         batch_size: Candidates per optimiser ask (default: the optimiser's preference).
         warm_start_eval: Evaluate the shifted previous plan first when replanning.
+        action_corr: Correlation rho in [0, 1) of consecutive actions in the optimiser's
+            coordinates (see the module docstring; 0: search the actions directly).
         progress: Show a progress bar during each plan.
         callback: Passed to :func:`lap3.maximize` (return False to stop a plan early).
         **method_options: Options of the optimiser (e.g. ``cp=2.0`` for LaP3), validated here.
@@ -73,7 +81,7 @@ class Planner:
     def __init__(self, method: str = "lap3", *, horizon: int, action_dim: int,
                  evaluate: Evaluate, replan_every: int | None = None, budget: int = 2000,
                  sigma0: float = 8.0, seed: int = 0, batch_size: int | None = None,
-                 warm_start_eval: bool = True, progress: bool = False,
+                 warm_start_eval: bool = True, action_corr: float = 0.0, progress: bool = False,
                  callback: Callback | None = None, **method_options: Any) -> None:
         self.horizon = _pos_int("horizon", horizon)
         self.action_dim = _pos_int("action_dim", action_dim)
@@ -93,6 +101,7 @@ class Planner:
         if not isinstance(method, str):
             raise TypeError(f"method: expected a registered optimiser name, got {method!r}")
         make_config(get_optimizer_class(method), method_options)  # fail early on bad options
+        self.basis = AR1Actions(self.horizon, self.action_dim, action_corr)
         self.method = method
         self.evaluate = evaluate
         self.replan_every = replan_every
@@ -132,7 +141,8 @@ class Planner:
 
     def new_optimizer(self, warm_start: ArrayLike | None = None) -> Optimizer:
         """The optimiser of the next plan (prior centred on ``warm_start``, default zeros)."""
-        x0 = np.zeros(self.dim) if warm_start is None else self._check_seq(warm_start).ravel()
+        x0 = (np.zeros(self.dim) if warm_start is None
+              else self.basis.to_coords(self._check_seq(warm_start)[None])[0])
         space = Space.gaussian(x0, self.sigma0)
         return make_optimizer(self.method, space, seed=self._plan_seed(), **self.method_options)
 
@@ -160,7 +170,7 @@ class Planner:
         H, A = self.horizon, self.action_dim
 
         def fun(X: FloatArray) -> Any:
-            return self.evaluate(state, np.asarray(X, dtype=float).reshape(-1, H, A))
+            return self.evaluate(state, self.basis.to_actions(np.asarray(X, dtype=float).reshape(-1, H, A)))
 
         if warm_start is not None and self.warm_start_eval:
             x0 = opt.space.x0[None, :].copy()
@@ -173,7 +183,7 @@ class Planner:
                        callback=self.callback)
         self.n_plans += 1
         self.last_result = res
-        return np.asarray(res.x, dtype=float).reshape(H, A).copy()
+        return self.basis.to_actions(np.asarray(res.x, dtype=float)[None])[0]
 
     def shifted(self, k: int) -> FloatArray | None:
         """The current plan advanced by ``k`` steps and padded with zeros (None if none)."""

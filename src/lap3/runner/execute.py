@@ -112,6 +112,15 @@ TASK_LATENT = "task"
 """An option ``latent="task"`` in a planning setting is replaced by the task's own
 ``partition_latent`` (e.g. ``"nav-cnn-authors:MazeS3:7"``, which depends on the trial's seed)."""
 
+PLANNER_OPTIONS = ("action_corr",)
+"""Options of a planning setting that go to the :class:`~lap3.planner.Planner`, not the optimiser."""
+
+
+def method_options(options: dict[str, Any]) -> dict[str, Any]:
+    """``options`` without the planner's own (:data:`PLANNER_OPTIONS`)."""
+    return {k: v for k, v in options.items() if k not in PLANNER_OPTIONS}
+
+
 PLAN_BATCH = 20
 """Candidates per ask in planning trials: rollouts are simulated 20 at a time (the budget and
 the search are unchanged in kind; the authors' loop evaluated one candidate per iteration)."""
@@ -144,9 +153,10 @@ def run_planning_trial(job: Job, task: PlanningTask) -> TrialOutcome:
     options = dict(s.options)
     if options.get("latent") == TASK_LATENT:
         options["latent"] = str(task.partition_latent)  # type: ignore[attr-defined]
+    planner_kw = {k: options.pop(k) for k in PLANNER_OPTIONS if k in options}
     planner = Planner(s.method, horizon=int(task.horizon), action_dim=int(task.action_dim),
                       evaluate=task.evaluate, budget=s.budget, sigma0=float(task.space.sigma0),
-                      seed=job.seed, batch_size=PLAN_BATCH, **options)
+                      seed=job.seed, batch_size=PLAN_BATCH, **planner_kw, **options)
     plan = planner.plan(task.initial_state())
     res = planner.last_result
     assert res is not None
@@ -229,7 +239,10 @@ def validate(experiment: Experiment) -> None:
     for s in experiment.settings:
         try:
             task = make_objective(s.task, seed=0, **dict(s.task_kwargs))
-            make_optimizer(s.method, task.space, seed=0, **dict(s.options))
+            opts = method_options(dict(s.options))
+            if opts.get("latent") == TASK_LATENT:
+                opts["latent"] = "auto"  # resolved per trial
+            make_optimizer(s.method, task.space, seed=0, **opts)
         except ValueError as exc:
             raise ValueError(f"{s.row} on {s.column}: {exc}") from exc
 

@@ -19,6 +19,7 @@ from lap3.runner.experiments import (
     register_task_family,
 )
 from lap3.tasks.nav import (
+    ACTION_CORR,
     NAV_TASKS,
     RECOMMENDED_LAP3,
     SIGMA_INIT,
@@ -119,6 +120,8 @@ BASELINE_ROWS: tuple[NavRow, ...] = (
     ("CMA-ES", "cmaes", _fixed({"sigma": SIGMA_INIT}), NO_FEATURES),
     ("CEM", "cem", _fixed({"sigma": SIGMA_INIT}), NO_FEATURES),
     ("RS", "random", _fixed({}), NO_FEATURES),
+    ("VOOT", "voot", _fixed({}), NO_FEATURES),
+    ("RandDOOT", "randdoot", _fixed({}), NO_FEATURES),
 )
 ABLATION_ROWS: dict[str, NavRow] = {
     "mean": ("LaP3-mean", "lap3", _lap3(node_value="mean"), {}),
@@ -219,6 +222,22 @@ register_experiment(Experiment(
         ("LaP3 (recommended)", "lap3", _fixed(RECOMMENDED_LAP3), {}),
     ]),
     trials=32,
+    kind="plan",
+))
+
+_CORR = {"action_corr": ACTION_CORR}
+
+register_experiment(Experiment(
+    name="nav-correlated",
+    description=f"Navigation with AR(1)-correlated action coordinates (rho {ACTION_CORR:g}, the "
+                "recommended planning preset) for LaP3 and the baselines (success %)",
+    settings=nav_grid([
+        ("LaP3 (recommended)", "lap3", _fixed({**RECOMMENDED_LAP3, **_CORR}), {}),
+        ("CMA-ES", "cmaes", _fixed({"sigma": SIGMA_INIT, **_CORR}), NO_FEATURES),
+        ("CEM", "cem", _fixed({"sigma": SIGMA_INIT, **_CORR}), NO_FEATURES),
+        ("RS", "random", _fixed(_CORR), NO_FEATURES),
+    ]),
+    trials=64,
     kind="plan",
 ))
 

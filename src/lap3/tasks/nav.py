@@ -53,6 +53,12 @@ Persistent CMA-ES runs (``persist=True``) were measured worse here: in 432-500 d
 2000 rollouts a run's step size hardly shrinks, while the warm start from a leaf's best samples
 refines around them (16 seeds, CNN latent: FourRooms 0 % with persist vs 62.5 % without)."""
 
+ACTION_CORR = 0.9
+"""Correlation of consecutive actions in the search coordinates of the ``"recommended"`` planning
+preset (:class:`lap3.action_noise.AR1Actions`, a Planner option). With white-noise coordinates
+(the paper's) a random plan is a random walk that rarely leaves the start's neighbourhood; with
+rho = 0.9 every method measured (LaP3, CEM, CMA-ES; 8 seeds each) solved all three tasks."""
+
 BASELINE_SIGMAS = (1.0, 2.0, 4.0, 8.0)
 """The sigma grid of appendix G for CEM and CMA-ES."""
 
@@ -92,6 +98,17 @@ def method_preset(method: str, task: str, preset: str = "paper") -> dict[str, An
     if method in ("cem", "cmaes"):
         return {"sigma": SIGMA_INIT}
     return {}
+
+
+def planner_options(preset: str = "paper") -> dict[str, Any]:
+    """Options of the :class:`~lap3.planner.Planner` itself for a preset (any method).
+
+    ``"paper"``: none (the actions are searched directly); ``"recommended"``: search
+    AR(1)-correlated coordinates, ``action_corr`` = :data:`ACTION_CORR`.
+    """
+    if preset not in ("paper", "recommended"):
+        raise ValueError(f"preset: expected 'paper' or 'recommended', got {preset!r}")
+    return {"action_corr": ACTION_CORR} if preset == "recommended" else {}
 
 
 def _check_task(task: str) -> str:
