@@ -26,15 +26,22 @@ import numpy as np  # noqa: E402
 PAPER = {  # table 5 (success %, 256 trials)
     "lap3-paper": (57.0, 89.1, 45.3), "cem": (25.0, 69.9, 0.4), "cmaes": (23.8, 79.7, 1.2),
     "random": (0.4, 0.0, 3.1), "lamcts": (23.4, 20.3, 0.8), "voot": (26.2, 0.0, 0.0),
-    "randdoot": (25.0, 0.0, 0.0),
+    "randdoot": (25.0, 0.0, 0.0), "lap3-paper-mean": (43.4, 83.6, 16.0),
+    "lap3-paper-nolatent": (26.6, 54.3, 2.3), "lap3-paper-notree": (24.6, 0.0, 2.7),
+    "lap3-paper-noucb": (28.1, 76.6, 1.6),
 }
 TASKS = ("MazeS3", "FourRooms", "SelectObj")
 METHODS = ("lap3", "lap3-paper", "cem", "cmaes", "random", "lamcts", "voot", "randdoot")
 """Labels: a registered method with its navigation preset; ``lap3`` is the recommended preset,
 ``lap3-paper`` the authors'. Suffixes: ``-ar`` searches AR(1)-correlated action coordinates
 (rho = AR_RHO, :class:`lap3.action_noise.AR1Actions`), ``-s<sigma>`` sets CEM/CMA-ES's sigma,
-``-pos`` partitions on the agent's positions instead of the CNN."""
+``-pos`` partitions on the agent's positions instead of the CNN; ``-mean``, ``-nolatent``,
+``-notree``, ``-noucb`` are LaP3's ablations of table 7."""
 AR_RHO = 0.9
+ABLATIONS: dict[str, dict[str, Any]] = {
+    "mean": {"node_value": "mean"}, "nolatent": {"latent": "x"}, "notree": {"descend": False},
+    "noucb": {"cp": 0.0},
+}
 BUDGET = 2000
 BATCH = 20  # candidates per ask: rollouts are simulated in batches
 
@@ -49,7 +56,13 @@ def method_options(label: str, task: str) -> tuple[str, dict[str, Any], str, flo
     if base == "lap3":
         preset = "paper" if "paper" in mods else "recommended"
         latent = "positions" if "pos" in mods else "cnn"
-        return "lap3", method_preset("lap3", task, preset), latent, rho
+        opts = method_preset("lap3", task, preset)
+        for m in mods:  # table 7's ablations
+            if m in ABLATIONS:
+                opts.update(ABLATIONS[m])
+        if "nolatent" in mods:
+            latent = "none"
+        return "lap3", opts, latent, rho
     opts = method_preset(base, task)
     for m in mods:
         if m.startswith("s") and m[1:].replace(".", "").isdigit():

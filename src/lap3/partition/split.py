@@ -124,31 +124,38 @@ def two_means(P: FloatArray, rng: np.random.Generator, restarts: int = 3,
     n = P.shape[0]
     best: IntArray | None = None
     best_inertia = np.inf
+    total = P.sum(axis=0)
+    sq_rows = np.einsum("ij,ij->i", P, P)
+    sq_total = float(sq_rows.sum())
     for _ in range(max(1, restarts)):
         c0 = P[rng.integers(n)]
-        d0 = ((P - c0) ** 2).sum(axis=1)
+        d0 = np.maximum(sq_rows - 2.0 * (P @ c0) + c0 @ c0, 0.0)
         tot = d0.sum()
         if tot <= 0:
             return None  # all points identical
         c1 = P[rng.choice(n, p=d0 / tot)]
         labels = np.zeros(n, dtype=np.intp)
+        s1 = np.zeros_like(total)
+        m1 = 0
         for it in range(iters):
             # Nearest of two centres: sign of the projection on (c1 - c0) against the midpoint.
             new = (P @ (c1 - c0) > 0.5 * (c1 @ c1 - c0 @ c0)).astype(np.intp)
             if it > 0 and np.array_equal(new, labels):
                 break
             labels = new
-            m1 = labels.sum()
+            m1 = int(labels.sum())
             if m1 == 0 or m1 == n:
                 break
-            w = labels[:, None].astype(float)
-            c1 = (w * P).sum(axis=0) / m1
-            c0 = ((1.0 - w) * P).sum(axis=0) / (n - m1)
-        counts = np.bincount(labels, minlength=2)
-        if counts.min() == 0:
+            # Cluster means by matrix-vector products (no (n, k) temporaries).
+            s1 = labels.astype(float) @ P
+            c1 = s1 / m1
+            c0 = (total - s1) / (n - m1)
+        if m1 == 0 or m1 == n:
             continue
-        C = np.stack([c0, c1])
-        inertia = float(((P - C[labels]) ** 2).sum())
+        s1 = labels.astype(float) @ P
+        s0 = total - s1
+        # sum_i |p_i - c_(l_i)|^2 expanded, so the (n, k) differences are never formed.
+        inertia = sq_total - 2.0 * float(s1 @ c1 + s0 @ c0) + m1 * float(c1 @ c1) + (n - m1) * float(c0 @ c0)
         if inertia < best_inertia:
             best, best_inertia = labels, inertia
     return best
