@@ -70,7 +70,7 @@ def method_options(label: str, task: str) -> tuple[str, dict[str, Any], str, flo
     return base, opts, "none", rho
 
 
-def one(task: str, label: str, seed: int) -> dict[str, Any]:
+def one(task: str, label: str, seed: int, budget: int = BUDGET) -> dict[str, Any]:
     import lap3
     import lap3.optimizers  # noqa: F401
     from lap3.action_noise import AR1Actions
@@ -84,16 +84,16 @@ def one(task: str, label: str, seed: int) -> dict[str, Any]:
         return obj(basis.to_actions(U))
 
     t0 = time.perf_counter()
-    res = lap3.maximize(f, info["space"], BUDGET, method=method, seed=seed, vectorized=True,
+    res = lap3.maximize(f, info["space"], budget, method=method, seed=seed, vectorized=True,
                         batch_size=BATCH, **opts)
     wall = time.perf_counter() - t0
     out = obj.outcome(basis.to_actions(res.x[None]))
-    return {"task": task, "method": label, "seed": seed, "success": out["success"],
+    return {"task": task, "method": label, "seed": seed, "budget": budget, "success": out["success"],
             "return": out["return"], "wall": wall}
 
 
-def table(rows: list[dict[str, Any]], methods: list[str], tasks: list[str]) -> None:
-    print(f"\nsuccess % ± s.e. (mean return) over environment seeds; budget {BUDGET}; paper = table 5")
+def table(rows: list[dict[str, Any]], methods: list[str], tasks: list[str], budget: int = BUDGET) -> None:
+    print(f"\nsuccess % ± s.e. (mean return) over environment seeds; budget {budget}; paper = table 5")
     print(f"{'method':15s}" + "".join(f"{t:>30s}" for t in tasks) + f"{'median s/trial':>16s}")
     for m in methods:
         cells = []
@@ -172,6 +172,7 @@ def main() -> None:
     ap.add_argument("--methods", default=",".join(METHODS))
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", default="benchmarks/results/nav.jsonl")
+    ap.add_argument("--budget", type=int, default=BUDGET, help="rollouts per trial (use its own --out)")
     ap.add_argument("--speed", action="store_true", help="time one trial by part instead")
     args = ap.parse_args()
     if args.speed:
@@ -187,14 +188,14 @@ def main() -> None:
 
     with out.open("a") as fh, tqdm(total=len(jobs), desc="trials") as bar, \
             ProcessPoolExecutor(max(1, args.workers)) as ex:
-        futs = [ex.submit(one, *j) for j in jobs]
+        futs = [ex.submit(one, *j, args.budget) for j in jobs]
         for f in futs:
             r = f.result()
             fh.write(json.dumps(r) + "\n")
             fh.flush()
             rows.append(r)
             bar.update(1)
-    table([r for r in rows if r["seed"] < args.seeds], methods, tasks)
+    table([r for r in rows if r["seed"] < args.seeds], methods, tasks, args.budget)
 
 
 if __name__ == "__main__":

@@ -180,3 +180,21 @@ def test_lamcts_parameter_short_run() -> None:
                         **lamcts_preset("SelectObj"))
     assert res.nfev == 60 and res.x.shape == (obj.dim,)
     assert obj.outcome(res.x)["return"] == pytest.approx(res.fun)
+
+
+def test_policy_search_task_runs_as_a_planning_trial() -> None:
+    """Table 10's cells: policy weights searched through the runner's planning-trial path."""
+    from lap3.runner.execute import Job, run_trial
+    from lap3.runner.experiments import Setting, make_objective
+    from lap3.tasks.nav_policy import PolicySearchTask
+
+    task = make_objective("SelectObj-policy", seed=1, features="state")
+    assert isinstance(task, PolicySearchTask) and task.horizon == task.objective.dim == 10
+    s = Setting("SelectObj-policy", (("features", "state"),), "random", (), 40, "RS-parameter", "SelectObj")
+    out = run_trial(Job(s, 1))
+    assert out.nfev == 40 and set(out.metrics) >= {"success", "return"}
+    assert out.metrics == run_trial(Job(s, 1)).metrics  # deterministic
+    from lap3.tasks.nav_policy import make_policy_task
+
+    with pytest.raises(ValueError, match="policy"):
+        make_policy_task("SelectObj")

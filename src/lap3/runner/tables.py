@@ -28,6 +28,7 @@ from lap3.tasks.nav import (
     nav_task_names,
     paper_lap3,
 )
+from lap3.tasks.nav_policy import make_policy_task, policy_task_names
 
 # Row labels as the paper writes them; rows in the paper's order.
 PAPER_METHODS: tuple[tuple[str, str, Mapping[str, Any]], ...] = (
@@ -222,6 +223,24 @@ register_experiment(Experiment(
         ("LaP3 (recommended)", "lap3", _fixed(RECOMMENDED_LAP3), {}),
     ]),
     trials=32,
+    kind="plan",
+))
+
+register_task_family("nav-policy", policy_task_names, make_policy_task, seeded=True)
+
+register_experiment(Experiment(
+    name="table10",
+    description="Navigation in parameter space: LaMCTS over a linear policy on random-CNN features "
+                "(LaMCTS-parameter), appendix table 10 (success %)",
+    settings=tuple(Setting(f"{t}-policy", (("features", "cnn"),), "lamcts", tuple(lamcts_preset(t).items()),
+                           NAV_BUDGET, "LaMCTS-parameter", t) for t in NAV_TASKS),
+    trials=NAV_TRIALS,
+    reference=_nav_refs({
+        "LaMCTS-parameter": [(10.9, 1.9), (9.4, 1.8), (100.0, 0.0)],
+        "PPO": [(0.0, 0.0), (0.0, 0.0), (31.3, 8.2)],
+        "LaP3": _LAP3_PAPER,
+    }),
+    source=_NAV_SOURCE.format(10),
     kind="plan",
 ))
 

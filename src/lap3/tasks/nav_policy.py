@@ -373,3 +373,64 @@ def nav_policy_objective(task: str, seed: int, features: str = "state",
     """:class:`NavPolicyObjective` and a space-info dict (``space``, ``dim``, ``n_features``, ``horizon``)."""
     obj = NavPolicyObjective(task, seed, features, sigma0)
     return obj, {"space": obj.space, "dim": obj.dim, "n_features": obj.n_features, "horizon": obj.horizon}
+
+
+@dataclass(eq=False)
+class PolicySearchTask:
+    """:class:`NavPolicyObjective` in the runner's planning-trial protocol (appendix table 10).
+
+    The "plan" is the weight vector, seen as P steps of one real (``horizon`` = P,
+    ``action_dim`` = 1), so a planning trial (the :class:`~lap3.planner.Planner`, budget, seed,
+    success metrics) searches policy weights with any registered optimiser.
+    """
+
+    task: str
+    seed: int = 0
+    features: str = "cnn"
+    objective: NavPolicyObjective = field(init=False)
+    action_dim: int = field(init=False, default=1)
+    optimum: float | None = field(init=False, default=None)
+
+    def __post_init__(self) -> None:
+        self.objective = NavPolicyObjective(self.task, self.seed, features=self.features)
+
+    @property
+    def horizon(self) -> int:
+        """P, the number of weights."""
+        return int(self.objective.dim)
+
+    @property
+    def space(self) -> Space:
+        """The weights' prior."""
+        return self.objective.space
+
+    def __call__(self, X: Any) -> tuple[FloatArray, None]:
+        """Returns of weight vectors X (B, P) (the objective itself)."""
+        return self.objective(X)
+
+    def initial_state(self) -> None:
+        """No state: every policy starts from the episode's start."""
+        return None
+
+    def evaluate(self, state: Any, action_seqs: Any) -> tuple[FloatArray, None]:
+        """Returns of the policies ``action_seqs`` (B, P, 1)."""
+        X = np.asarray(action_seqs, dtype=float).reshape(-1, self.horizon)
+        return self.objective(X)
+
+    def outcome(self, plan: Any) -> dict[str, float]:
+        """Run the policy with weights ``plan``."""
+        return self.objective.outcome(np.asarray(plan, dtype=float).reshape(-1))
+
+
+def policy_task_names() -> list[str]:
+    """The runner's ``policy`` task family: the navigation tasks."""
+    import lap3.envs.nav.sim  # noqa: F401
+
+    return [f"{t}-policy" for t in NAV_TASKS]
+
+
+def make_policy_task(name: str, seed: int = 0, features: str = "cnn") -> PolicySearchTask:
+    """Task factory for the runner: ``"MazeS3-policy"`` etc."""
+    if not name.endswith("-policy"):
+        raise ValueError(f"task: expected a name like 'MazeS3-policy', got {name!r}")
+    return PolicySearchTask(name[: -len("-policy")], seed, features)
