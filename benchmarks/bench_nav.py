@@ -28,7 +28,8 @@ PAPER = {  # table 5 (success %, 256 trials)
     "random": (0.4, 0.0, 3.1), "lamcts": (23.4, 20.3, 0.8), "voot": (26.2, 0.0, 0.0),
     "randdoot": (25.0, 0.0, 0.0), "lap3-paper-mean": (43.4, 83.6, 16.0),
     "lap3-paper-nolatent": (26.6, 54.3, 2.3), "lap3-paper-notree": (24.6, 0.0, 2.7),
-    "lap3-paper-noucb": (28.1, 76.6, 1.6),
+    "lap3-paper-noucb": (28.1, 76.6, 1.6), "lap3-paper-cp1": (52.7, 89.5, 6.6),
+    "lap3-paper-cp2": (57.0, 89.1, 23.1), "lap3-paper-cp4": (53.5, 87.1, 45.3),
 }
 TASKS = ("MazeS3", "FourRooms", "SelectObj")
 METHODS = ("lap3", "lap3-paper", "cem", "cmaes", "random", "lamcts", "voot", "randdoot")
@@ -36,7 +37,7 @@ METHODS = ("lap3", "lap3-paper", "cem", "cmaes", "random", "lamcts", "voot", "ra
 ``lap3-paper`` the authors'. Suffixes: ``-ar`` searches AR(1)-correlated action coordinates
 (rho = AR_RHO, :class:`lap3.action_noise.AR1Actions`), ``-s<sigma>`` sets CEM/CMA-ES's sigma,
 ``-pos`` partitions on the agent's positions instead of the CNN; ``-mean``, ``-nolatent``,
-``-notree``, ``-noucb`` are LaP3's ablations of table 7."""
+``-notree``, ``-noucb`` are LaP3's ablations of table 7, ``-cp<c>`` sets Cp (table 11)."""
 AR_RHO = 0.9
 ABLATIONS: dict[str, dict[str, Any]] = {
     "mean": {"node_value": "mean"}, "nolatent": {"latent": "x"}, "notree": {"descend": False},
@@ -57,9 +58,11 @@ def method_options(label: str, task: str) -> tuple[str, dict[str, Any], str, flo
         preset = "paper" if "paper" in mods else "recommended"
         latent = "positions" if "pos" in mods else "cnn"
         opts = method_preset("lap3", task, preset)
-        for m in mods:  # table 7's ablations
+        for m in mods:  # table 7's ablations and table 11's Cp
             if m in ABLATIONS:
                 opts.update(ABLATIONS[m])
+            elif m.startswith("cp") and m[2:].replace(".", "").isdigit():
+                opts["cp"] = float(m[2:])
         if "nolatent" in mods:
             latent = "none"
         return "lap3", opts, latent, rho
