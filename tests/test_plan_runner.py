@@ -184,3 +184,14 @@ def test_select_keeps_paper_only_rows() -> None:
     sub = get_experiment("table5").select(methods=["cem"], tasks=["MazeS3"])
     assert sub.rows == ["CEM"] and sub.columns == ["MazeS3"]
     assert sub.display_rows == ["CEM", "iLQR", "PPO"]
+
+
+def test_task_latent_resolved_per_trial() -> None:
+    """latent="task" becomes the trial's own "nav-cnn-authors:TASK:SEED" latent."""
+    from lap3.runner.execute import Job, run_trial
+    from lap3.runner.experiments import Setting
+
+    opts = (("latent", "task"), ("n_init", 20), ("leaf_size", 8), ("repartition_every", 20))
+    s = Setting("MazeS3", (("latent", "cnn-authors"),), "lap3", opts, 60, "LaP3 (authors' latent)", "MazeS3")
+    out = run_trial(Job(s, 2))
+    assert out.nfev == 60 and set(out.metrics) >= {"success", "return"}

@@ -10,6 +10,7 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
+from lap3.runner.execute import TASK_LATENT
 from lap3.runner.experiments import (
     Experiment,
     Reference,
@@ -132,6 +133,11 @@ ABLATION_ROWS: dict[str, NavRow] = {
 }
 
 
+AUTHORS_LATENT_ROW: NavRow = ("LaP3 (authors' latent)", "lap3", _lap3(latent=TASK_LATENT),
+                              {"latent": "cnn-authors"})
+"""LaP3 on CNN(|frames - batch mean|), re-encoded at every rebuild (slow: for the ablation)."""
+
+
 def _nav_refs(table: Mapping[str, Sequence[tuple[float, float]]]) -> tuple[Reference, ...]:
     return tuple(ref for row, vals in table.items() for ref in _ref(row, NAV_TASKS, vals))
 
@@ -190,7 +196,7 @@ register_experiment(Experiment(
 register_experiment(Experiment(
     name="table16",
     description="Navigation: partition latent vs none, appendix table 16 (success %)",
-    settings=nav_grid([ABLATION_ROWS["nolatent"], LAP3_ROW]),
+    settings=nav_grid([ABLATION_ROWS["nolatent"], LAP3_ROW, AUTHORS_LATENT_ROW]),
     trials=NAV_TRIALS,
     reference=_nav_refs({"LaP3-nolatent": _NOLATENT_PAPER, "LaP3": _LAP3_PAPER}),
     source=_NAV_SOURCE.format(16),
