@@ -305,3 +305,24 @@ def test_snapshot_restores_rng_state():
     a = env.np_random.integers(0, 1 << 30, size=5)
     mt.restore(env, snap)
     np.testing.assert_array_equal(a, env.np_random.integers(0, 1 << 30, size=5))
+
+
+def test_minigrid_objective_over_logits():
+    """The objective rolls out flattened logits; features are the frames every 10 steps."""
+    import lap3
+    from lap3.tasks.minigrid import MiniGridObjective
+
+    obj = MiniGridObjective("DoorKey-6x6", seed=1)
+    assert obj.dim == 180 * 6 and obj.space.sigma0 == 1.0
+    X = np.random.default_rng(0).normal(size=(3, obj.dim))
+    ret, feats = obj(X)
+    ro = mt.rollout_logits("DoorKey-6x6", 1, X.reshape(3, 180, 6))
+    assert np.array_equal(ret, ro.returns)
+    assert feats is not None and feats.shape == (3, 18 * 6 * 6 * 3)
+    assert obj.outcome(X[0])["return"] == ret[0]
+    res = lap3.maximize(obj, obj.space, 40, method="cem", seed=0, vectorized=True, batch_size=20)
+    assert res.nfev == 40
+    with pytest.raises(ValueError, match="unknown MiniGrid task"):
+        MiniGridObjective("Nope")
+    with pytest.raises(ValueError, match="X: expected shape"):
+        obj(np.zeros((2, 7)))

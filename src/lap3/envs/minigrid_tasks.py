@@ -324,7 +324,9 @@ def rollout_logits(
                     done = True
                     break
             if not done:
-                ret -= e.sq_dist_to_target()
+                d2 = e.sq_dist_to_target()
+                ret -= d2
+                success[b] = e.target_kind == "ball" and d2 <= 1
             returns[b] = ret
             lengths[b] = t
             total += t
