@@ -156,6 +156,23 @@ def test_argmax_action_mapping():
         mt.logits_to_actions(np.zeros((3, 7)))
 
 
+def _check_snapshot_replay(env, name, seed, prefix, tail):
+    """Snapshot after ``prefix``: replaying ``tail`` after a restore (twice) and on a fresh env
+    that ran ``prefix`` gives the same steps as the first run."""
+    env.reset(seed=seed)
+    _run(env, prefix)
+    snap = mt.snapshot(env)
+    first = _run(env, tail)
+    mt.restore(env, snap)
+    _assert_same(first, _run(env, tail))
+    mt.restore(env, snap)  # restoring twice from one snapshot still works
+    _assert_same(first, _run(env, tail))
+    fresh = mt.make_env(name)
+    fresh.reset(seed=seed)
+    _run(fresh, prefix)
+    _assert_same(first, _run(fresh, tail))
+
+
 @pytest.mark.parametrize("name", sorted(mt.TASKS))
 def test_snapshot_restore_exact_mid_episode(name):
     rng = np.random.default_rng(7)
@@ -164,20 +181,7 @@ def test_snapshot_restore_exact_mid_episode(name):
     # a scripted prefix that picks up / toggles a lot, then random actions
     prefix = rng.choice(6, size=25, p=[0.2, 0.2, 0.3, 0.1, 0.1, 0.1]).tolist()
     tail = rng.integers(0, 6, size=60).tolist()
-    env.reset(seed=seed)
-    _run(env, prefix)
-    snap = mt.snapshot(env)
-    first = _run(env, tail)
-    mt.restore(env, snap)
-    second = _run(env, tail)
-    _assert_same(first, second)
-    mt.restore(env, snap)  # restoring twice from one snapshot still works
-    _assert_same(first, _run(env, tail))
-
-    fresh = mt.make_env(name)
-    fresh.reset(seed=seed)
-    _run(fresh, prefix)
-    _assert_same(first, _run(fresh, tail))
+    _check_snapshot_replay(env, name, seed, prefix, tail)
 
 
 def test_snapshot_restores_doors_keys_and_carrying():
@@ -285,17 +289,7 @@ def test_snapshot_exact_after_key_pickup_or_door_opening(cond):
     name, seed = "DoorKey-6x6", 0
     prefix = _prefix_reaching(name, seed, cond, 40)
     tail = np.random.default_rng(1).integers(0, 6, size=80).tolist()
-    env = mt.make_env(name)
-    env.reset(seed=seed)
-    _run(env, prefix)
-    snap = mt.snapshot(env)
-    first = _run(env, tail)
-    mt.restore(env, snap)
-    _assert_same(first, _run(env, tail))
-    fresh = mt.make_env(name)
-    fresh.reset(seed=seed)
-    _run(fresh, prefix)
-    _assert_same(first, _run(fresh, tail))
+    _check_snapshot_replay(mt.make_env(name), name, seed, prefix, tail)
 
 
 def test_snapshot_restores_rng_state():

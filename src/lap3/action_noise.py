@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 from scipy.signal import lfilter
 
-from lap3.space import FloatArray
+from lap3.space import FloatArray, as_sequences
 
 
 @dataclass(frozen=True)
@@ -59,18 +59,9 @@ class AR1Actions:
         """Size of a flattened plan, H * m."""
         return int(self.horizon) * int(self.action_dim)
 
-    def _as_batch(self, X: Any, name: str) -> FloatArray:
-        a = np.asarray(X, dtype=float)
-        if a.ndim in (1, 2) and a.shape[-1] == self.dim:
-            return a.reshape(-1, self.horizon, self.action_dim)
-        if a.ndim in (2, 3) and a.shape[-2:] == (self.horizon, self.action_dim):
-            return a.reshape(-1, self.horizon, self.action_dim)
-        raise ValueError(f"{name}: expected shape (B, {self.dim}) or (B, {self.horizon}, "
-                         f"{self.action_dim}), got {a.shape}")
-
     def to_actions(self, U: Any) -> FloatArray:
         """Actions (B, H, m) of search coordinates U, (B, H*m), (H*m,) or (B, H, m)."""
-        u = self._as_batch(U, "U")
+        u = as_sequences(U, self.horizon, self.action_dim, "U")
         if self.rho == 0.0:
             return u.copy()
         rho = float(self.rho)
@@ -81,7 +72,7 @@ class AR1Actions:
 
     def to_coords(self, A: Any) -> FloatArray:
         """The inverse: search coordinates (B, H*m) of actions (B, H, m) or (B, H*m)."""
-        a = self._as_batch(A, "A")
+        a = as_sequences(A, self.horizon, self.action_dim, "A")
         if self.rho == 0.0:
             return a.reshape(len(a), -1).copy()
         rho = float(self.rho)

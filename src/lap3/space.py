@@ -185,6 +185,20 @@ def as_space(
     return sp
 
 
+def as_sequences(X: ArrayLike, horizon: int, action_dim: int, name: str = "X") -> FloatArray:
+    """Plans as a batch of action sequences (B, H, A).
+
+    Accepts flattened plans (B, H*A) or (H*A,) and sequences (B, H, A) or (H, A); anything else
+    raises a ValueError naming ``name`` and the expected shapes.
+    """
+    a = np.asarray(X, dtype=float)
+    dim = horizon * action_dim
+    flat = a.ndim in (1, 2) and a.shape[-1] == dim
+    if flat or (a.ndim in (2, 3) and a.shape[-2:] == (horizon, action_dim)):
+        return a.reshape(-1, horizon, action_dim)
+    raise ValueError(f"{name}: expected shape (B, {dim}) or (B, {horizon}, {action_dim}), got {a.shape}")
+
+
 def check_points(X: ArrayLike, dim: int, name: str = "X") -> FloatArray:
     """Validate a batch of points: shape (n, D) (a single (D,) point is promoted), finite."""
     arr = np.asarray(X, dtype=float)

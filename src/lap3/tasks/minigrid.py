@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from lap3.space import FloatArray, Space
+from lap3.space import FloatArray, Space, as_sequences
 
 SIGMA_INIT = 1.0
 LATENTS = ("frames", "none")
@@ -74,19 +74,12 @@ class MiniGridObjective:
         """Rollouts always start from the episode's start (a snapshot taken after the reset)."""
         return None
 
-    def _logits(self, X: Any) -> FloatArray:
-        a = np.asarray(X, dtype=float)
-        if a.ndim in (1, 2) and a.shape[-1] == self.dim:
-            return a.reshape(-1, self.horizon, self.action_dim)
-        if a.ndim in (2, 3) and a.shape[-2:] == (self.horizon, self.action_dim):
-            return a.reshape(-1, self.horizon, self.action_dim)
-        raise ValueError(f"X: expected shape (B, {self.dim}) or (B, {self.horizon}, 6), got {a.shape}")
-
     def rollout(self, X: Any) -> Any:
         """The :class:`~lap3.envs.minigrid_tasks.RolloutResult` of candidates X."""
         from lap3.envs.minigrid_tasks import rollout_logits
 
-        return rollout_logits(self.task, self.seed, self._logits(X), env=self._env)
+        logits = as_sequences(X, self.horizon, self.action_dim)
+        return rollout_logits(self.task, self.seed, logits, env=self._env)
 
     def evaluate(self, state: Any, action_seqs: Any) -> tuple[FloatArray, FloatArray | None]:
         """Returns (B,) and, for ``latent="frames"``, the flattened frames (B, k)."""
@@ -100,7 +93,7 @@ class MiniGridObjective:
 
     def outcome(self, plan: Any) -> dict[str, float]:
         """Execute one plan: ``{"success": 0/1, "return": ...}``."""
-        ro = self.rollout(self._logits(plan)[:1])
+        ro = self.rollout(as_sequences(plan, self.horizon, self.action_dim)[:1])
         return {"success": float(bool(ro.success[0])), "return": float(ro.returns[0])}
 
 

@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from lap3.space import FloatArray, Space
+from lap3.space import FloatArray, Space, as_sequences
 
 NAV_TASKS = ("MazeS3", "FourRooms", "SelectObj")
 SIGMA_INIT = 8.0
@@ -181,12 +181,7 @@ class NavObjective:
 
     def actions(self, X: Any) -> FloatArray:
         """Candidates (B, H*2), (H*2,), (B, H, 2) or (H, 2) as action sequences (B, H, 2)."""
-        a = np.asarray(X, dtype=float)
-        if a.ndim in (1, 2) and a.shape[-1] == self.dim:
-            return a.reshape(-1, self.horizon, self.action_dim)
-        if a.ndim in (2, 3) and a.shape[-2:] == (self.horizon, self.action_dim):
-            return a.reshape(-1, self.horizon, self.action_dim)
-        raise ValueError(f"X: expected shape (B, {self.dim}) or (B, {self.horizon}, 2), got {a.shape}")
+        return as_sequences(X, self.horizon, self.action_dim)
 
     def rollout(self, X: Any, state: Any = None) -> Any:
         """The simulator's :class:`~lap3.envs.nav.sim.Rollout` of candidates ``X``."""
