@@ -302,7 +302,7 @@ def test_snapshot_restores_rng_state():
 
 
 def test_minigrid_objective_over_logits():
-    """The objective rolls out flattened logits; features are the frames every 10 steps."""
+    """The objective rolls out flattened logits; features are the CNN's or the raw frames."""
     import lap3
     from lap3.tasks.minigrid import MiniGridObjective
 
@@ -312,7 +312,10 @@ def test_minigrid_objective_over_logits():
     ret, feats = obj(X)
     ro = mt.rollout_logits("DoorKey-6x6", 1, X.reshape(3, 180, 6))
     assert np.array_equal(ret, ro.returns)
-    assert feats is not None and feats.shape == (3, 18 * 6 * 6 * 3)
+    assert feats is not None and feats.shape == (3, obj.n_features) == (3, 6 * 3 * 3 * 3)
+    _, raw = MiniGridObjective("DoorKey-6x6", seed=1, latent="frames")(X)
+    assert raw is not None and raw.shape == (3, 18 * 6 * 6 * 3)
+    assert MiniGridObjective("DoorKey-6x6", seed=1, latent="none")(X)[1] is None
     assert obj.outcome(X[0])["return"] == ret[0]
     res = lap3.maximize(obj, obj.space, 40, method="cem", seed=0, vectorized=True, batch_size=20)
     assert res.nfev == 40

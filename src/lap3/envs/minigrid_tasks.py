@@ -261,6 +261,67 @@ def restore(env: Any, state: MiniGridState) -> None:
         e._np_random.bit_generator.state = state.rng_state
 
 
+# --------------------------------------------------------------------------- frames
+
+
+class FrameEncoder:
+    """Full-grid frames of one episode, re-encoding only the cells that can change.
+
+    ``full_grid()`` encodes every cell in Python (most of a MultiRoom rollout's time: 625 cells per
+    frame). Walls never change, so the encoder keeps the episode start's frame without its
+    non-wall objects and, per frame, writes back those few objects (doors, keys, balls, goals) at
+    their current cells and marks the agent. Objects that can be picked up are placed by their
+    ``cur_pos`` (which ``minigrid`` keeps: (-1, -1) while carried, the cell after a drop); the others
+    never move. Boxes (which replace themselves when toggled) fall back to ``full_grid()``. Build it
+    right after a reset or restore to the state whose frames it encodes; the tests check it equals
+    ``full_grid()`` along random rollouts of every task.
+    """
+
+    def __init__(self, env: Any) -> None:
+        from minigrid.core.constants import COLOR_TO_IDX, OBJECT_TO_IDX
+
+        e = self.env = env.unwrapped
+        self._agent = (OBJECT_TO_IDX["agent"], COLOR_TO_IDX["red"])
+        empty = (OBJECT_TO_IDX["empty"], 0, 0)
+        self.fallback = False
+        base = e.full_grid()
+        ax, ay = e.agent_pos
+        base[ax, ay] = empty  # what is under the agent is a non-wall object (written back) or empty
+        self.items: list[tuple[Any, tuple[int, int] | None]] = []
+        for i, c in enumerate(e.grid.grid):
+            if c is None or c.type == "wall":
+                continue
+            x, y = i % e.width, i // e.width
+            base[x, y] = empty
+            movable = bool(c.can_pickup())
+            if c.type == "box" or (movable and (c.cur_pos is None or tuple(c.cur_pos) != (x, y))):
+                self.fallback = True
+            self.items.append((c, None if movable else (x, y)))
+        if e.carrying is not None:
+            self.fallback |= e.carrying.type == "box"
+            self.items.append((e.carrying, None))
+        self.base = base
+
+    def frame(self) -> np.ndarray:
+        """The environment's current full-grid frame (W, H, 3), equal to ``full_grid()``."""
+        e = self.env
+        if self.fallback:
+            return np.asarray(e.full_grid())
+        img = self.base.copy()
+        carrying = e.carrying
+        for obj, pos in self.items:
+            if pos is None:
+                if obj is carrying:
+                    continue
+                x, y = int(obj.cur_pos[0]), int(obj.cur_pos[1])
+            else:
+                x, y = pos
+            img[x, y] = obj.encode()
+        x, y = e.agent_pos
+        img[x, y] = (*self._agent, e.agent_dir)
+        return img
+
+
 # --------------------------------------------------------------------------- batched rollouts
 
 
@@ -269,6 +330,7 @@ class RolloutResult:
     returns: np.ndarray  # (B,) float: sum of rewards
     success: np.ndarray  # (B,) bool: goal reached / ended next to the ball (module docstring)
     frames: np.ndarray  # (B, H // 10, W, H_grid, 3) uint8: full grid after steps 10, 20, ...; 0 after the end
+    start_frame: np.ndarray  # (W, H_grid, 3) uint8: the full grid at t = 0 (a reference for the CNN)
     lengths: np.ndarray  # (B,) int: steps actually taken
     steps: int  # total environment steps simulated
 
@@ -303,6 +365,8 @@ def rollout_logits(
     try:
         e.reset(seed=seed)
         s0 = snapshot(e)
+        enc = FrameEncoder(e)
+        start_frame = enc.frame()
         n_frames = horizon // frame_every
         frames = np.zeros((n_cand, n_frames, e.width, e.height, 3), dtype=np.uint8)
         returns = np.zeros(n_cand)
@@ -318,7 +382,7 @@ def rollout_logits(
                 _, r, term, trunc, info = e.step(a)
                 ret += r
                 if t % frame_every == 0:
-                    frames[b, t // frame_every - 1] = e.full_grid()
+                    frames[b, t // frame_every - 1] = enc.frame()
                 if term or trunc:
                     success[b] = info["success"]
                     done = True
@@ -332,4 +396,5 @@ def rollout_logits(
             total += t
     finally:
         e.fast_obs = False
-    return RolloutResult(returns=returns, success=success, frames=frames, lengths=lengths, steps=total)
+    return RolloutResult(returns=returns, success=success, frames=frames, start_frame=start_frame,
+                         lengths=lengths, steps=total)

@@ -32,6 +32,7 @@ from lap3.runner.report import (
 )
 from lap3.runner.store import DEFAULT_DB, ResultStore, TrialRecord
 from lap3.runner.tables import nav_grid  # registers the paper's tables and the nav tasks
+from lap3.runner.tables_minigrid import minigrid_grid  # registers the MiniGrid tables and tasks
 
 __all__ = [
     "DEFAULT_DB",
@@ -50,6 +51,7 @@ __all__ = [
     "format_table",
     "get_experiment",
     "make_objective",
+    "minigrid_grid",
     "nav_grid",
     "register_experiment",
     "register_task_family",

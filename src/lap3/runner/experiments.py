@@ -132,6 +132,8 @@ class Experiment:
         source: Where the reference values come from (e.g. ``"appendix, table 4"``).
         kind: ``"optimize"`` (tables of final regret or value) or ``"plan"`` (trials are
             planning episodes; tables of success % and return).
+        primary: For ``"plan"``: the metric shown first and compared with ``reference``,
+            ``"success"`` (%) or ``"return"`` (the MiniGrid tables report mean returns).
     """
 
     name: str
@@ -141,6 +143,7 @@ class Experiment:
     reference: tuple[Reference, ...] = field(default=())
     source: str = ""
     kind: str = "optimize"
+    primary: str = "success"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "settings", tuple(self.settings))
@@ -154,6 +157,8 @@ class Experiment:
             raise ValueError(f"trials: expected a positive integer, got {self.trials!r}")
         if self.kind not in ("optimize", "plan"):
             raise ValueError(f"kind: expected 'optimize' or 'plan', got {self.kind!r}")
+        if self.primary not in ("success", "return"):
+            raise ValueError(f"primary: expected 'success' or 'return', got {self.primary!r}")
 
     @property
     def rows(self) -> list[str]:

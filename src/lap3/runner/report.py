@@ -180,19 +180,22 @@ def _format_plan_table(experiment: Experiment, store: ResultStore) -> str:
 
     src = f"; paper: {experiment.source}" if experiment.source and experiment.reference else ""
     plural = "s" if usual != 1 else ""
+    titles = {"success": "Success %, mean ± s.e.", "return": "Mean return of the executed plan, ± s.e."}
+    first, second = (success, returns) if experiment.primary == "success" else (returns, success)
+    other = "return" if experiment.primary == "success" else "success"
     out = [f"{experiment.name}: {experiment.description}", "",
-           f"Success %, mean ± s.e. over {usual} trial{plural} (trial i = environment seed i){src}"]
+           f"{titles[experiment.primary]} over {usual} trial{plural} (trial i = environment seed i){src}"]
     lines = []
     for row in rows:
         refs = [experiment.reference_for(row, c) for c in cols]
         if row not in run_rows:  # a method lap3 does not run: the paper's values only
             lines.append([f"{row} (paper only)", *(_paper(r) for r in refs)])
             continue
-        lines.append([row, *(cell(success, row, c, "mean") for c in cols)])
+        lines.append([row, *(cell(first, row, c, "mean") for c in cols)])
         if any(r is not None for r in refs):
             lines.append(["  (paper)", *(_paper(r) for r in refs)])
     out += _render(["method", *cols], lines)
-    for title, stats, what in (("Mean return of the executed plan, ± s.e.", returns, "mean"),
+    for title, stats, what in ((titles[other], second, "mean"),
                                ("Median wall seconds per trial", success, "wall")):
         out += ["", title]
         out += _render(["method", *cols], [[row, *(cell(stats, row, c, what) for c in cols)]
@@ -312,7 +315,7 @@ def _success_bars(experiment: Experiment, store: ResultStore, outdir: Path, figu
         pos = x - 0.4 + (i + 0.5) * width
         ax.bar(pos, means, width * 0.9, yerr=np.nan_to_num(ses), label=row, capsize=2)
         refs = [experiment.reference_for(row, c) for c in cols]
-        paper = [r.mean if r is not None else np.nan for r in refs]
+        paper = [r.mean if r is not None and experiment.primary == "success" else np.nan for r in refs]
         if not all(np.isnan(paper)):
             ax.scatter(pos, paper, marker="_", s=200, color="black", linewidths=2, zorder=3)
     ax.set_xticks(x, cols)

@@ -4,9 +4,13 @@
 flattened logits x in R^(H*6): each step's action is the argmax of its 6 logits
 (:func:`lap3.envs.minigrid_tasks.logits_to_actions`), and every candidate is rolled out from a
 snapshot of the episode's start (:func:`lap3.envs.minigrid_tasks.rollout_logits`). The features
-returned with the returns are the full-grid symbolic frames every 10 steps, flattened (zero after
-an early end): LaP3 partitions on them (``latent="features"``). The random 3-D CNN over these
-frames (SPEC 2.2) is still to come.
+returned with the returns (LaP3 partitions on them, ``latent="features"``; see
+:attr:`MiniGridObjective.partition_latent`):
+
+* ``"cnn"`` (default): the random 3-D CNN with average pooling over the full-grid symbolic frames
+  every 10 steps (SPEC 2.2; :class:`lap3.latent_grid.GridCNN`, weights seeded by the episode seed);
+* ``"frames"``: those frames themselves, flattened (zero after an early end);
+* ``"none"``: no features (partition on x: the "-nolatent" ablation of table 17).
 
 The search space is unbounded with prior N(0, 1): the authors' sigma_init = 1 off MiniWorld.
 """
@@ -21,7 +25,30 @@ import numpy as np
 from lap3.space import FloatArray, Space, as_sequences
 
 SIGMA_INIT = 1.0
-LATENTS = ("frames", "none")
+"""Prior standard deviation of every logit (the authors' sigma_init off MiniWorld)."""
+LATENTS = ("cnn", "frames", "none")
+
+PAPER_LAP3: dict[str, Any] = dict(
+    n_init=50, leaf_size=20, repartition_every=50, repartition_growth=0.0, cp=2.0, ucb="sqrt",
+    normalize=False, node_value="max", latent="features", sigma_min=1.0, persist=False)
+"""LaP3 as the authors ran it on MiniGrid (SPEC 2.2: budget 2000, Cp 2; the MiniWorld settings)."""
+
+ABLATIONS: dict[str, dict[str, Any]] = {
+    "mean": {"node_value": "mean"},  # table 13
+    "nolatent": {"latent": "x"},  # table 17 (with the objective's latent="none")
+    "phih": {"sampling_latent": "realnvp"},  # table 19: CMA-ES in a RealNVP flow's latent
+}
+"""LaP3's MiniGrid ablations (appendix tables 13, 17, 19), as option overrides."""
+
+
+def method_preset(method: str) -> dict[str, Any]:
+    """Options of ``method`` on the MiniGrid tasks: LaP3 :data:`PAPER_LAP3`, CEM and CMA-ES
+    sigma :data:`SIGMA_INIT`, nothing for the others."""
+    if method == "lap3":
+        return dict(PAPER_LAP3)
+    if method in ("cem", "cmaes"):
+        return {"sigma": SIGMA_INIT}
+    return {}
 
 
 @dataclass(eq=False)
@@ -31,18 +58,19 @@ class MiniGridObjective:
     Attributes:
         task: One of :data:`lap3.envs.minigrid_tasks.TASKS`.
         seed: Environment seed (trial i uses seed i).
-        latent: ``"frames"`` (return the frames as features) or ``"none"``.
+        latent: ``"cnn"``, ``"frames"`` or ``"none"`` (see the module).
         horizon: The episode length H; x has H * 6 coordinates.
     """
 
     task: str
     seed: int = 0
-    latent: str = "frames"
+    latent: str = "cnn"
     sigma0: float = SIGMA_INIT
     action_dim: int = field(init=False, default=6)
     vectorized: bool = field(init=False, default=True)
     optimum: float | None = field(init=False, default=None)
     _env: Any = field(init=False, repr=False, default=None)
+    _cnn: Any = field(init=False, repr=False, default=None)
 
     def __post_init__(self) -> None:
         from lap3.envs import minigrid_tasks as mt
@@ -52,6 +80,10 @@ class MiniGridObjective:
         if self.latent not in LATENTS:
             raise ValueError(f"latent: expected one of {', '.join(LATENTS)}, got {self.latent!r}")
         self._env = mt.make_env(self.task)
+        if self.latent == "cnn":
+            from lap3.latent_grid import GridCNN
+
+            self._cnn = GridCNN(seed=self.seed)
 
     @property
     def horizon(self) -> int:
@@ -81,11 +113,36 @@ class MiniGridObjective:
         logits = as_sequences(X, self.horizon, self.action_dim)
         return rollout_logits(self.task, self.seed, logits, env=self._env)
 
+    @property
+    def partition_latent(self) -> str:
+        """The LaP3 ``latent`` option for this objective: ``"features"``, or ``"x"`` without."""
+        return "x" if self.latent == "none" else "features"
+
+    @property
+    def n_features(self) -> int:
+        """Length of a sample's feature vector (0 for ``latent="none"``)."""
+        from lap3.envs.minigrid_tasks import FRAME_EVERY
+
+        e = self._env.unwrapped
+        n_frames = self.horizon // FRAME_EVERY
+        if self.latent == "none":
+            return 0
+        if self.latent == "frames":
+            return n_frames * e.width * e.height * 3
+        return int(self._cnn.n_features(n_frames, e.width, e.height))
+
+    def features(self, ro: Any) -> FloatArray | None:
+        """Features (B, k) of a rollout result, or None for ``latent="none"``."""
+        if self.latent == "none":
+            return None
+        if self.latent == "frames":
+            return ro.frames.reshape(len(ro.frames), -1).astype(float)
+        return np.asarray(self._cnn.encode(ro.frames, ro.start_frame), dtype=float)
+
     def evaluate(self, state: Any, action_seqs: Any) -> tuple[FloatArray, FloatArray | None]:
-        """Returns (B,) and, for ``latent="frames"``, the flattened frames (B, k)."""
+        """Returns (B,) and the features (B, k) (None for ``latent="none"``)."""
         ro = self.rollout(action_seqs)
-        feats = None if self.latent == "none" else ro.frames.reshape(len(ro.frames), -1).astype(float)
-        return np.asarray(ro.returns, dtype=float), feats
+        return np.asarray(ro.returns, dtype=float), self.features(ro)
 
     def __call__(self, X: Any) -> tuple[FloatArray, FloatArray | None]:
         """Returns (and features) of candidates X (B, H*6)."""
@@ -106,6 +163,6 @@ def minigrid_task_names() -> list[str]:
     return list(TASKS)
 
 
-def make_minigrid_task(name: str, seed: int = 0, latent: str = "frames") -> MiniGridObjective:
+def make_minigrid_task(name: str, seed: int = 0, latent: str = "cnn") -> MiniGridObjective:
     """Task factory for the runner: the episode of environment ``seed``."""
     return MiniGridObjective(name, seed, latent)
