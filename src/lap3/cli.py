@@ -37,6 +37,7 @@ examples:
   lap3 minimize ackley --dim 20 --budget 1000 --method random --seed 0
   lap3 minimize levy --method lap3 -o cp=1.5 -o leaf_size=20
   lap3 plan MazeS3 --seed 0 --budget 2000 --out maze.png   plan one navigation episode
+  lap3 plan DoorKey-8x8 --seed 0 --out dk.png   plan one MiniGrid episode over action logits
   lap3 bench synthetic-small --methods random --workers 2
   lap3 bench synthetic --trials 10              the appendix table 4 grid (long)
   lap3 report synthetic --csv trials.csv        table + PNG plots in lap3_out/synthetic/
@@ -135,13 +136,16 @@ def build_parser() -> argparse.ArgumentParser:
     _progress_arg(p)
     p.set_defaults(func=cmd_minimize)
 
-    p = sub.add_parser("plan", formatter_class=fmt, help="plan one navigation episode",
-                       description="Plan one episode of a navigation task (open loop, SPEC 2.1) "
+    p = sub.add_parser("plan", formatter_class=fmt, help="plan one navigation or MiniGrid episode",
+                       description="Plan one episode of a navigation (SPEC 2.1) or MiniGrid task "
+                                   "(SPEC 2.2; over action logits) open loop "
                                    "with the paper's options for the method, print success, "
                                    "return and time, and optionally draw the path.",
                        epilog="example:\n  lap3 plan MazeS3 --seed 0 --method lap3 --budget 2000 "
                               "--out maze.png")
-    p.add_argument("task", metavar="TASK", help="MazeS3, FourRooms or SelectObj")
+    p.add_argument("task", metavar="TASK", help="MazeS3, FourRooms, SelectObj, or a MiniGrid task: "
+                   "DoorKey-6x6, DoorKey-8x8, KeyCorridorS3R3, KeyCorridorS3R4, MultiRoom-N4-S5, "
+                   "MultiRoom-N6")
     p.add_argument("--seed", type=_nonnegative_int, default=0,
                    help="environment seed, also the planner's (default 0)")
     p.add_argument("--method", default="lap3", help="optimiser name (default lap3)")
@@ -152,8 +156,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--preset", choices=("paper", "recommended"), default="paper",
                    help="the authors' options (default) or lap3's recommended ones (LaP3's "
                         "normalised UCB; for every method, AR(1)-correlated action coordinates)")
-    p.add_argument("--latent", choices=("cnn", "positions", "none"), default=None,
-                   help="rollout features (default: cnn for lap3, none for the others)")
+    p.add_argument("--latent", choices=("cnn", "positions", "frames", "none"), default=None,
+                   help="rollout features (default: cnn for lap3, none for the others; positions: "
+                        "navigation only, frames: MiniGrid only)")
     p.add_argument("-o", "--option", type=parse_option, action="append", metavar="KEY=VALUE",
                    help="method option overriding the preset, repeatable")
     p.add_argument("--out", default=None, metavar="PNG", help="draw the executed path here")
@@ -231,22 +236,35 @@ def cmd_minimize(args: argparse.Namespace) -> int:
 
 def cmd_plan(args: argparse.Namespace) -> int:
     """``lap3 plan``."""
+    from lap3.envs.minigrid_tasks import TASKS as MINIGRID_TASKS
     from lap3.planner import Planner
     from lap3.tasks.nav import method_preset, nav_objective, planner_options
 
     latent = args.latent or ("cnn" if args.method == "lap3" else "none")
+    grid = args.task in MINIGRID_TASKS
     try:
-        options = {**method_preset(args.method, args.task, args.preset), **planner_options(args.preset),
-                   **_options(args.option)}
+        if grid:
+            from lap3.tasks import minigrid as mg
+
+            if latent not in mg.LATENTS:
+                raise ValueError(f"--latent: MiniGrid tasks take {', '.join(mg.LATENTS)}, got {latent!r}")
+            options = {**mg.method_preset(args.method), **_options(args.option)}
+            task: Any = mg.MiniGridObjective(args.task, args.seed, latent=latent)
+        else:
+            options = {**method_preset(args.method, args.task, args.preset),
+                       **planner_options(args.preset), **_options(args.option)}
+            if latent == "frames":
+                raise ValueError("--latent frames: only for the MiniGrid tasks")
+            task, _ = nav_objective(args.task, args.seed, latent=latent)
         if latent == "none" and options.get("latent") == "features":
             options["latent"] = "x"  # no features to partition on
-        task, _ = nav_objective(args.task, args.seed, latent=latent)
         planner = Planner(args.method, horizon=task.horizon, action_dim=task.action_dim,
                           evaluate=task.evaluate, budget=args.budget, sigma0=task.sigma0,
                           seed=args.seed, batch_size=args.batch_size,
                           progress=_show_progress(args.progress), **options)
     except ImportError as exc:
-        raise UsageError(f"navigation tasks unavailable: {exc}") from exc
+        kind = "MiniGrid tasks need `pip install lap3[minigrid]`" if grid else "navigation tasks unavailable"
+        raise UsageError(f"{kind}: {exc}") from exc
     except ValueError as exc:
         raise UsageError(str(exc)) from exc
     try:
@@ -265,14 +283,18 @@ def cmd_plan(args: argparse.Namespace) -> int:
     print(f"rollouts    {res.nfev}")
     print(f"wall time   {res.wall_time:.3f} s")
     if args.out:
+        ok = "success" if out["success"] else "failure"
+        title = f"{args.task} seed {args.seed}: {args.method}, {ok}, return {out['return']:.3g}"
         try:
-            from lap3.envs.nav.render import plot_path
+            if grid:
+                task.plot(plan, args.out, title=title)
+            else:
+                from lap3.envs.nav.render import plot_path
+
+                plot_path(task.layout, task.path(plan), args.out, title=title)
         except ImportError as exc:
             print(f"lap3: error: cannot draw the path ({exc})", file=sys.stderr)
             return 1
-        ok = "success" if out["success"] else "failure"
-        plot_path(task.layout, task.path(plan), args.out,
-                  title=f"{args.task} seed {args.seed}: {args.method}, {ok}, return {out['return']:.3g}")
         print(f"wrote {args.out}")
     return 0
 

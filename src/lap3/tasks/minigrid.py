@@ -149,9 +149,53 @@ class MiniGridObjective:
         return self.evaluate(None, X)
 
     def outcome(self, plan: Any) -> dict[str, float]:
-        """Execute one plan: ``{"success": 0/1, "return": ...}``."""
+        """Execute one plan: ``{"success": 0/1, "return": ..., "end_t": steps taken}``."""
         ro = self.rollout(as_sequences(plan, self.horizon, self.action_dim)[:1])
-        return {"success": float(bool(ro.success[0])), "return": float(ro.returns[0])}
+        return {"success": float(bool(ro.success[0])), "return": float(ro.returns[0]),
+                "end_t": float(ro.lengths[0])}
+
+
+    def path(self, plan: Any) -> np.ndarray:
+        """Agent cells (T+1, 2) of one executed plan, from the start to the episode's end."""
+        from lap3.envs.minigrid_tasks import logits_to_actions
+
+        e = self._env.unwrapped
+        e.reset(seed=self.seed)
+        cells = [tuple(int(v) for v in e.agent_pos)]
+        for a in logits_to_actions(as_sequences(plan, self.horizon, self.action_dim)[0]).tolist():
+            _, _, term, trunc, _ = e.step(a)
+            cells.append(tuple(int(v) for v in e.agent_pos))
+            if term or trunc:
+                break
+        return np.asarray(cells, dtype=int)
+
+    def plot(self, plan: Any, path: str, title: str = "") -> None:
+        """Draw the episode's start (``minigrid``'s own rendering) with the plan's path as a PNG.
+
+        Raises:
+            ImportError: without matplotlib (the ``plots`` extra).
+        """
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+
+        cells = self.path(plan)
+        e = self._env.unwrapped
+        e.reset(seed=self.seed)
+        tile = 32
+        img = e.get_frame(highlight=False, tile_size=tile)
+        fig = Figure(figsize=(6, 6 * img.shape[0] / img.shape[1]), dpi=100)
+        FigureCanvasAgg(fig)
+        ax = fig.add_subplot()
+        ax.imshow(img)
+        xy = (cells + 0.5) * tile
+        jitter = np.linspace(-0.15, 0.15, len(xy))[:, None] * tile  # overlapping visits stay visible
+        ax.plot(xy[:, 0] + jitter[:, 0], xy[:, 1] + jitter[:, 0], "-", color="#00c0ff", lw=2, alpha=0.8)
+        ax.plot(*xy[0], "o", color="white", ms=8)
+        ax.plot(*xy[-1], "*", color="yellow", ms=14)
+        ax.set_axis_off()
+        ax.set_title(title or f"{self.task} seed {self.seed}")
+        fig.tight_layout()
+        fig.savefig(path)
 
 
 def minigrid_task_names() -> list[str]:
