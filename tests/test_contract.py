@@ -85,6 +85,18 @@ def test_checkpoint_with_pending_asks(method):
     assert np.array_equal(a.ask(3), b.ask(3))
 
 
+def test_checkpoint_from_before_a_new_option_loads_with_its_default():
+    space = Space.box(-1, 1, dim=3)
+    a = run(opt_for("lap3", space, 2), sphere, 8)
+    state = a.state_dict()
+    del state["config"]["sampling_latent"]  # an option added after the checkpoint was written
+    b = Optimizer.from_state_dict(state)
+    assert np.array_equal(a.ask(3), b.ask(3))
+    state["config"]["no_such_option"] = 1
+    with pytest.raises(ValueError, match="unknown option"):
+        opt_for("lap3", space, 2).load_state_dict(state)
+
+
 @pytest.mark.parametrize("method", METHODS)
 def test_nan_and_inf_values_rank_worst(method):
     space = Space.box(-5, 5, dim=3)

@@ -221,7 +221,11 @@ class Optimizer(ABC):
             raise ValueError(f"state: checkpoint is for method {state.get('method')!r}, not {self.name!r}")
         if Space.from_dict(state["space"]) != self.space:
             raise ValueError("state: checkpoint was made for another search space")
-        if state["config"] != config_to_dict(self.config):
+        # Fields added after a checkpoint was written take their defaults (the old behaviour).
+        unknown = set(state["config"]) - {f.name for f in dataclasses.fields(self.Config)}
+        if unknown:
+            raise ValueError(f"state: checkpoint has unknown option(s) {', '.join(sorted(unknown))}")
+        if config_to_dict(config_from_dict(type(self), state["config"])) != config_to_dict(self.config):
             raise ValueError("state: checkpoint was made with another configuration")
         self._entropy = int(state["entropy"])
         self._reset()

@@ -173,6 +173,12 @@ class CMAESSampler:
             s.anchor = s.best_idx
         self._leaf_stream.clear()
 
+    def reset(self) -> None:
+        """Drop every CMA-ES run (e.g. after the map they search in changed). Run ids keep
+        counting, so values of candidates asked before the reset are ignored."""
+        self.streams.clear()
+        self._leaf_stream.clear()
+
     def propose(self, ctx: LeafContext, n: int) -> tuple[FloatArray, list[Any]]:
         """Candidates for the selected leaf."""
         sid: int | None = None

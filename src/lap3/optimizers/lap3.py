@@ -10,6 +10,10 @@ The loop of SPEC section 1:
 4. The inner sampler proposes the batch inside the selected leaf (:mod:`lap3.samplers`).
 5. Each told value is credited to the leaf and its ancestors until the next rebuild.
 
+With ``sampling_latent="realnvp"`` (the "-latent Phi_h" ablation, appendix F.7, table 19) the
+inner sampler works in the latent of a RealNVP flow refitted at every rebuild
+(:mod:`lap3.flows`).
+
 Utility = -value: the tree speaks "higher is better" like the paper, the optimiser minimises
 like every optimiser in the package.
 """
@@ -22,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from lap3.base import IntArray, Optimizer, register
+from lap3.flows import FlowSampler, RealNVP
 from lap3.latent import LatentMap, available_latents, is_latent_name, make_latent
 from lap3.partition.split import SplitConfig
 from lap3.partition.tree import Node, PartitionTree
@@ -30,7 +35,7 @@ from lap3.samplers import CMAESSampler, InnerSampler, LeafContext, UniformSample
 from lap3.space import FloatArray
 
 # Child-stream keys (see Optimizer.child_rng).
-_RNG_SELECT, _RNG_SAMPLER, _RNG_INIT = 11, 12, 13  # distinct from the baselines
+_RNG_SELECT, _RNG_SAMPLER, _RNG_INIT, _RNG_FLOW = 11, 12, 13, 14  # distinct from the baselines
 _RNG_TREE_SUBSET = 1000  # + epoch
 
 
@@ -75,6 +80,14 @@ class LaP3Config:
         tree_max_samples: Build the tree on at most this many samples: the best half of them
             and a random draw from the rest (all samples while the count is below it; the
             authors' budgets never exceed it). Keeps rebuilds cheap at large budgets.
+        sampling_latent: Where the inner sampler searches: ``"none"`` (x) or ``"realnvp"``
+            (the latent z of a RealNVP flow fitted to the samples, candidates mapped back by
+            its inverse; the "-latent Phi_h" ablation, appendix F.7, table 19). The sampler's
+            step sizes (``sigma_min``) are then in z units.
+        flow_layers: Coupling layers of the flow.
+        flow_hidden: Hidden width of each coupling layer's conditioner.
+        flow_steps: Adam steps per rebuild (the flow is trained on, warm-started).
+        flow_max_samples: Train the flow on at most this many samples (a random subset).
     """
 
     n_init: int = 50
@@ -105,6 +118,11 @@ class LaP3Config:
     restrict_to_region: bool = False
     max_depth: int = 64
     tree_max_samples: int = 2000
+    sampling_latent: str = "none"
+    flow_layers: int = 4
+    flow_hidden: int = 64
+    flow_steps: int = 50
+    flow_max_samples: int = 2000
 
     def __post_init__(self) -> None:
         def pos_int(name: str, low: int = 1) -> None:
@@ -114,7 +132,9 @@ class LaP3Config:
 
         for name, low in (("n_init", 1), ("leaf_size", 4), ("repartition_every", 1),
                           ("top_k", 1), ("max_streams", 1), ("max_depth", 1),
-                          ("svm_max_samples", 8), ("tree_max_samples", 16)):
+                          ("svm_max_samples", 8), ("tree_max_samples", 16),
+                          ("flow_layers", 1), ("flow_hidden", 1), ("flow_steps", 0),
+                          ("flow_max_samples", 2)):
             pos_int(name, low)
         for name in ("cp", "repartition_growth", "sigma_min", "value_weight"):
             v = getattr(self, name)
@@ -132,6 +152,9 @@ class LaP3Config:
             raise ValueError(f"sampler: expected 'cmaes' or 'uniform', got {self.sampler!r}")
         if not is_latent_name(self.latent):
             raise ValueError(f"latent: unknown {self.latent!r}; choose from {', '.join(available_latents())}")
+        if self.sampling_latent not in ("none", "realnvp"):
+            raise ValueError("sampling_latent: expected 'none' or 'realnvp', got "
+                             f"{self.sampling_latent!r}")
         if self.popsize is not None:
             pos_int("popsize", 2)
         if self.restrict_to_region and self.sampler == "cmaes" and self.persist:
@@ -144,6 +167,12 @@ class LaP3(Optimizer):
 
     Minimises. Pass per-sample ``features`` to :meth:`tell` (or return them from the objective
     in :func:`lap3.minimize`) to partition on outcomes instead of x.
+
+    ``sampling_latent="realnvp"`` separates the sampling latent from the partition latent
+    (appendix F.7, table 19, "LaP3 -latent Phi_h"): a RealNVP flow z = h(x)
+    (:class:`lap3.flows.RealNVP`) is trained ``flow_steps`` more Adam steps on the samples at
+    every rebuild, the inner sampler proposes in z and candidates are mapped back by
+    x = h^{-1}(z) (then clipped to a box). CMA-ES runs restart at each refit.
     """
 
     name = "lap3"
@@ -154,15 +183,26 @@ class LaP3(Optimizer):
         c = self.config
         self._select_rng = self.child_rng(_RNG_SELECT)
         srng = self.child_rng(_RNG_SAMPLER)
+        flow = c.sampling_latent == "realnvp"
+        if flow and self.dim < 2:
+            raise ValueError("sampling_latent: 'realnvp' needs a space of dimension >= 2")
+        sspace = FlowSampler.latent_space(self.dim) if flow else self.space
         self.sampler: InnerSampler
         if c.sampler == "cmaes":
-            self.sampler = CMAESSampler(self.space, srng, popsize=c.popsize, top_k=c.top_k,
+            self.sampler = CMAESSampler(sspace, srng, popsize=c.popsize, top_k=c.top_k,
                                         sigma_mult=c.sigma_mult, sigma_min=c.sigma_min,
                                         persist=c.persist, max_streams=c.max_streams,
                                         first_from_prior=c.first_from_prior,
                                         first_wide=c.first_wide)
         else:
-            self.sampler = UniformSampler(self.space, srng)
+            self.sampler = UniformSampler(sspace, srng)
+        self.flow_sampler: FlowSampler | None = None
+        if flow:
+            frng = self.child_rng(_RNG_FLOW)
+            self.flow_sampler = FlowSampler(
+                self.sampler, RealNVP(self.dim, c.flow_layers, c.flow_hidden, rng=frng), frng,
+                steps=c.flow_steps, max_samples=c.flow_max_samples)
+            self.sampler = self.flow_sampler
         self._init_X = self.space.sample_init(self.child_rng(_RNG_INIT), c.n_init)
         self._init_given = 0
         self.tree: PartitionTree | None = None
@@ -209,6 +249,8 @@ class LaP3(Optimizer):
         self._tree_best = float(self.tree.utility.max())
         self.latent_map = latent
         self._n_at_build = self.n_told
+        if self.flow_sampler is not None:
+            self.flow_sampler.refit(st.X)
         self.sampler.on_rebuild()
         return self.tree
 
