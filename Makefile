@@ -11,7 +11,7 @@ export OMP_NUM_THREADS := 1
 export OPENBLAS_NUM_THREADS := 1
 export MKL_NUM_THREADS := 1
 
-.PHONY: demo demo-synthetic test lint bench bench-nav clean
+.PHONY: demo demo-synthetic test lint bench bench-nav bench-minigrid clean
 
 $(BIN)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -43,6 +43,9 @@ bench: $(BIN)/.installed-bench
 
 bench-nav: $(BIN)/.installed
 	$(BIN)/python benchmarks/bench_nav.py --seeds 64
+
+bench-minigrid: $(BIN)/.installed
+	$(BIN)/python benchmarks/bench_minigrid.py --seeds 64
 
 clean:
 	rm -rf $(VENV) lap3_results.sqlite* lap3_out .pytest_cache .mypy_cache .ruff_cache

@@ -34,20 +34,34 @@ PAPER = {  # appendix tables 13, 17, 19 (mean return, 256 trials)
 METHODS = ("lap3", "cem", "cmaes", "random")
 """Labels: a registered method with its MiniGrid preset (:func:`lap3.tasks.minigrid.method_preset`).
 LaP3 suffixes: ``-mean``, ``-nolatent``, ``-phih`` (tables 13, 17, 19), ``-frames`` (partition on the
-raw frames instead of the CNN), ``-cp<c>`` (Cp); ``-s<sigma>`` sets CEM/CMA-ES's sigma."""
+raw frames instead of the CNN), ``-norm`` (values normalised by their range, Cp 0.5), ``-cp<c>``
+(Cp); ``-s<sigma>`` sets CEM/CMA-ES's sigma; ``-ar`` (any method) searches AR(1)-correlated logit
+coordinates (rho = AR_RHO, :class:`lap3.action_noise.AR1Actions`)."""
 BUDGET = 2000
 BATCH = 20  # candidates per ask: rollouts are simulated in batches
 
 
-def method_options(label: str) -> tuple[str, dict[str, Any], str]:
-    """(registered method, options, latent of the objective) of a label."""
+AR_RHO = 0.9
+
+
+def method_options(label: str) -> tuple[str, dict[str, Any], str, float]:
+    """(registered method, options, latent of the objective, action correlation) of a label."""
     from lap3.tasks.minigrid import ABLATIONS, method_preset
 
     base, *mods = label.split("-")
     opts = method_preset(base)
     latent = "cnn" if base == "lap3" else "none"
+    rho = 0.0
     for m in mods:
-        if base == "lap3" and m in ABLATIONS:
+        if m == "ar":
+            rho = AR_RHO
+        elif base == "lap3" and m == "norm":
+            opts.update(normalize=True, cp=0.5)
+        elif base == "lap3" and m == "persist":
+            opts["persist"] = True
+        elif base == "lap3" and m.startswith("smin") and m[4:].replace(".", "").isdigit():
+            opts["sigma_min"] = float(m[4:])
+        elif base == "lap3" and m in ABLATIONS:
             opts.update(ABLATIONS[m])
             latent = "none" if m == "nolatent" else latent
         elif base == "lap3" and m == "frames":
@@ -58,20 +72,26 @@ def method_options(label: str) -> tuple[str, dict[str, Any], str]:
             opts["sigma"] = float(m[1:])
         else:
             raise ValueError(f"label {label!r}: unknown modifier {m!r}")
-    return base, opts, latent
+    return base, opts, latent, rho
 
 
 def one(task: str, label: str, seed: int, budget: int = BUDGET) -> dict[str, Any]:
     import lap3
+    from lap3.action_noise import AR1Actions
     from lap3.tasks.minigrid import MiniGridObjective
 
-    method, opts, latent = method_options(label)
+    method, opts, latent, rho = method_options(label)
     obj = MiniGridObjective(task, seed, latent)
+    basis = AR1Actions(obj.horizon, obj.action_dim, rho)  # identity for rho = 0
+
+    def f(U: Any) -> Any:
+        return obj(basis.to_actions(U))
+
     t0 = time.perf_counter()
-    res = lap3.maximize(obj, obj.space, budget, method=method, seed=seed, vectorized=True,
+    res = lap3.maximize(f, obj.space, budget, method=method, seed=seed, vectorized=True,
                         batch_size=BATCH, **opts)
     wall = time.perf_counter() - t0
-    out = obj.outcome(res.x)
+    out = obj.outcome(basis.to_actions(res.x[None]))
     return {"task": task, "method": label, "seed": seed, "budget": budget, "success": out["success"],
             "return": out["return"], "wall": wall}
 
@@ -103,6 +123,8 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=64)
     ap.add_argument("--tasks", default=",".join(TASKS))
     ap.add_argument("--methods", default=",".join(METHODS))
+    ap.add_argument("--seed-offset", type=int, default=0,
+                    help="first environment seed (tuning runs use seeds apart from the table's)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", default="benchmarks/results/minigrid.jsonl")
     ap.add_argument("--budget", type=int, default=BUDGET, help="rollouts per trial (use its own --out)")
@@ -121,7 +143,8 @@ def main() -> None:
     out.parent.mkdir(parents=True, exist_ok=True)
     rows = [json.loads(x) for x in out.read_text().splitlines() if x.strip()] if out.exists() else []
     have = {(r["task"], r["method"], r["seed"]) for r in rows}
-    jobs = [(t, m, s) for s in range(args.seeds) for t in tasks for m in methods if (t, m, s) not in have]
+    seeds = range(args.seed_offset, args.seed_offset + args.seeds)
+    jobs = [(t, m, s) for s in seeds for t in tasks for m in methods if (t, m, s) not in have]
     if not args.table and jobs:
         from tqdm import tqdm
 
@@ -134,7 +157,7 @@ def main() -> None:
                 fh.flush()
                 rows.append(r)
                 bar.update(1)
-    table([r for r in rows if r["seed"] < args.seeds and r["budget"] == args.budget], methods, tasks,
+    table([r for r in rows if r["seed"] in seeds and r["budget"] == args.budget], methods, tasks,
           args.budget)
 
 

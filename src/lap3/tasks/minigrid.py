@@ -36,7 +36,9 @@ PAPER_LAP3: dict[str, Any] = dict(
 ABLATIONS: dict[str, dict[str, Any]] = {
     "mean": {"node_value": "mean"},  # table 13
     "nolatent": {"latent": "x"},  # table 17 (with the objective's latent="none")
-    "phih": {"sampling_latent": "realnvp"},  # table 19: CMA-ES in a RealNVP flow's latent
+    # table 19: CMA-ES in a RealNVP flow's latent; 10 Adam steps per rebuild (400 over a trial,
+    # warm-started) keep the refits at ~0.3 s in 1080-1920 dimensions
+    "phih": {"sampling_latent": "realnvp", "flow_steps": 10},
 }
 """LaP3's MiniGrid ablations (appendix tables 13, 17, 19), as option overrides."""
 
