@@ -86,9 +86,9 @@ def speed() -> None:
     obj.rollout = timed("rollouts", obj.rollout)  # type: ignore[method-assign]
     obj.features = timed("latent (CNN)", obj.features)  # type: ignore[method-assign]
     opt = make_optimizer("lap3", obj.space, seed=SEED, **method_preset("lap3"))
-    opt.rebuild = timed("tree rebuild", opt.rebuild)  # type: ignore[method-assign]
+    opt.rebuild = timed("rebuild (latent, root)", opt.rebuild)  # type: ignore[method-assign]
     sel = lap3_mod.select_leaf
-    lap3_mod.select_leaf = timed("tree selection", sel)
+    lap3_mod.select_leaf = timed("tree splits + selection", sel)  # nodes split lazily on the walk
     opt.sampler.propose = timed("sampler", opt.sampler.propose)  # type: ignore[method-assign]
     opt.sampler.observe = timed("sampler", opt.sampler.observe)  # type: ignore[method-assign]
     t = time.perf_counter()
