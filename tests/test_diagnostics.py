@@ -210,3 +210,17 @@ def test_recorder_plot_png(tmp_path: object) -> None:
     assert data[:8] == b"\x89PNG\r\n\x1a\n"
     with pytest.raises(ValueError, match="recorded"):
         DiagnosticsRecorder().plot(Path(str(tmp_path)) / "empty.png")
+
+
+def test_optimizer_exposes_diagnostics():
+    import lap3
+
+    opt = lap3.make_optimizer("lap3", lap3.Space.box(-5, 5, dim=3), seed=0, n_init=10,
+                              repartition_every=10, leaf_size=8)
+    for _ in range(12):
+        X = opt.ask(5)
+        opt.tell(X, (X**2).sum(axis=1))
+    opt.ask(1)
+    leaves = opt.diagnostics()
+    assert leaves and all({"path", "L_k", "c_k"} <= set(d) for d in leaves)
+    assert sum(d["n"] for d in leaves) == len(opt._tree_rows)

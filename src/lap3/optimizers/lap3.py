@@ -254,6 +254,13 @@ class LaP3(Optimizer):
         self.sampler.on_rebuild()
         return self.tree
 
+    def diagnostics(self, **kwargs: Any) -> list[dict[str, Any]]:
+        """Per-region regret diagnostics of the current tree (appendix B, F.1, F.2): L_k, c_k,
+        z_k; see :func:`lap3.diagnostics.region_diagnostics` for the keys and options."""
+        from lap3.diagnostics import region_diagnostics
+
+        return region_diagnostics(self, **kwargs)
+
     def _region_test(self, path: list[Node]) -> Any:
         if not self.config.restrict_to_region or self.tree is None or self.latent_map is None:
             return None
