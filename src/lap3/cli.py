@@ -176,6 +176,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=_positive_int, default=None,
                    help="worker processes (default: the number of CPUs; 1 runs in-process)")
     p.add_argument("--db", default=DEFAULT_DB, help=f"results database (default ./{DEFAULT_DB})")
+    p.add_argument("--scheduler", default=None, metavar="ADDR",
+                   help="run the trials on a Dask cluster, e.g. tcp://host:8786 (pip install "
+                        "lap3[dask]); default: a local process pool")
     p.add_argument("--methods", type=_name_list, default=None, metavar="A,B",
                    help="run only these methods (names or row labels)")
     p.add_argument("--tasks", type=_name_list, default=None, metavar="A,B",
@@ -309,13 +312,16 @@ def cmd_bench(args: argparse.Namespace) -> int:
     with store:
         n = args.trials or exp.trials
         workers = args.workers or os.cpu_count() or 1
-        print(f"lap3: {exp.name}: {len(exp.settings)} cells x {n} trials, {workers} worker(s), "
+        where = f"Dask scheduler {args.scheduler}" if args.scheduler else f"{workers} worker(s)"
+        print(f"lap3: {exp.name}: {len(exp.settings)} cells x {n} trials, {where}, "
               f"results in {args.db}", file=sys.stderr)
         try:
             summary = run_experiment(exp, store, trials=args.trials, workers=workers,
-                                     progress=_show_progress(args.progress))
+                                     progress=_show_progress(args.progress), client=args.scheduler)
         except ValueError as exc:  # validation happens before any trial runs
             raise UsageError(str(exc)) from exc
+        except (ImportError, OSError) as exc:  # no dask, or the scheduler cannot be reached
+            raise UsageError(f"--scheduler: {exc}") from exc
         except KeyboardInterrupt:
             print(f"lap3: interrupted; finished trials are stored in {args.db}, run the same "
                   "command again to resume", file=sys.stderr)

@@ -268,6 +268,7 @@ def run_experiment(
     workers: int | None = None,
     progress: bool = False,
     on_result: Callable[[TrialOutcome | Failure], None] | None = None,
+    client: Any = None,
 ) -> RunSummary:
     """Run the trials of ``experiment`` that ``store`` does not hold yet.
 
@@ -279,6 +280,11 @@ def run_experiment(
         progress: Show a tqdm progress bar.
         on_result: Called in the main process after each trial is stored (or its failure
             recorded).
+        client: A ``dask.distributed.Client`` (or a scheduler address such as
+            ``"tcp://host:8786"``): farm the trials out to its workers instead of a local
+            process pool (``pip install lap3[dask]``). A trial whose worker dies is rerun on
+            another (Dask's own rescheduling plus ``retries``); trials are stored here, in the
+            main process, once each as they arrive.
 
     Returns:
         A :class:`RunSummary`; failed trials are in ``failures`` and are retried by a rerun.
@@ -319,7 +325,11 @@ def run_experiment(
             on_result(out)
 
     try:
-        if workers == 1:
+        if client is not None:
+            from lap3.runner.dask_backend import run_on_dask
+
+            run_on_dask(jobs, client, handle, _safe_trial)
+        elif workers == 1:
             with _limit_loaded_threadpools():
                 for job in jobs:
                     handle(_safe_trial(job))

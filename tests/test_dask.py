@@ -1,0 +1,59 @@
+"""Trials on a real Dask LocalCluster of worker processes, including a worker killed mid-run."""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from lap3.runner import ResultStore, get_experiment, run_experiment
+
+distributed = pytest.importorskip("distributed")
+
+
+@pytest.fixture
+def cluster():
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None, silence_logs=40) as c:
+        yield c
+
+
+def _exp():
+    return get_experiment("synthetic-small").select(methods=["random", "cem"])
+
+
+def test_dask_run_equals_local_run(cluster, tmp_path: Path) -> None:
+    exp = _exp()
+    with ResultStore(tmp_path / "local.sqlite") as a, ResultStore(tmp_path / "dask.sqlite") as b, \
+            distributed.Client(cluster) as client:
+        run_experiment(exp, a, trials=2, workers=1)
+        s = run_experiment(exp, b, trials=2, client=client)
+        assert s.ok and s.completed == 8
+        va = {(r.setting_key, r.seed): r.value for r in a.records(exp.name)}
+        vb = {(r.setting_key, r.seed): r.value for r in b.records(exp.name)}
+        assert va == vb
+
+
+def test_killed_worker_loses_and_duplicates_no_trial(cluster, tmp_path: Path) -> None:
+    exp = get_experiment("synthetic-small").select(methods=["lap3", "random"])
+    with ResultStore(tmp_path / "r.sqlite") as st, distributed.Client(cluster) as client:
+        killed: list[int] = []
+
+        def kill_one() -> None:
+            time.sleep(1.0)  # trials are running by now
+            pid = next(iter(client.run(os.getpid).values()))
+            os.kill(pid, 9)  # the nanny restarts it; the scheduler reschedules its task
+            killed.append(pid)
+
+        killer = threading.Thread(target=kill_one)
+        killer.start()
+        s = run_experiment(exp, st, trials=3, client=client)
+        killer.join()
+        recs = st.records(exp.name)
+        keys = [(r.setting_key, r.seed) for r in recs]
+        assert s.ok and s.completed == s.total == 12
+        assert len(keys) == len(set(keys)) == 12
+        assert killed and killed[0] not in client.run(os.getpid).values()
