@@ -4,8 +4,9 @@
 
 One ``lap3.minimize`` run on 10-D Ackley made expensive by a fixed delay per evaluation,
 sequential vs a 2-worker thread pool vs a 2-worker process pool, all with q = 2 candidates per
-ask (so the three runs are the same run: identical evaluations and result, checked), and q = 1
-sequential for the quality at equal evaluations. Prints wall times and speed-ups.
+ask (so the three runs are the same run: identical evaluations and result, checked), the
+asynchronous mode (2 in flight, a new ask as each result is told), and q = 1 sequential for the
+quality at equal evaluations. Prints wall times and speed-ups.
 """
 
 from __future__ import annotations
@@ -48,6 +49,10 @@ def main() -> None:
         t = time.perf_counter()
         runs["2 threads, q=2"] = (lap3.minimize(slow_ackley, batch_size=2, executor=ex, **kw),
                                   time.perf_counter() - t)
+    with ThreadPoolExecutor(2) as ex:
+        t = time.perf_counter()
+        runs["2 threads, async"] = (lap3.minimize(slow_ackley, batch_size=2, executor=ex,
+                                                  asynchronous=True, **kw), time.perf_counter() - t)
     with ProcessPoolExecutor(2) as ex:
         ex.submit(int, 0).result()  # start the workers before timing
         t = time.perf_counter()

@@ -7,8 +7,9 @@ values in the caller's (reward) sign. This is the only place in the package that
 from __future__ import annotations
 
 import time
+from collections import deque
 from collections.abc import Callable
-from concurrent.futures import Executor
+from concurrent.futures import Executor, Future
 from dataclasses import dataclass
 from typing import Any
 
@@ -76,9 +77,7 @@ def _evaluate(
         outs = [_split_output(p, 1) for p in parts]
     else:
         rows = list(executor.map(fun, list(X))) if executor is not None else [fun(x) for x in X]
-        outs = [_split_output(r if not isinstance(r, tuple) else (np.asarray([r[0]]),
-                                                                   np.asarray(r[1])[None]), 1)
-                for r in rows]
+        outs = [_scalar_output(r) for r in rows]
     vals = np.concatenate([o[0] for o in outs])
     feats = [o[1] for o in outs]
     if all(f is None for f in feats):
@@ -86,6 +85,43 @@ def _evaluate(
     if any(f is None for f in feats):
         raise ValueError("objective: returned features for some candidates and not others")
     return vals, np.concatenate([f for f in feats if f is not None])
+
+
+def _scalar_output(r: Any) -> tuple[FloatArray, FloatArray | None]:
+    """One candidate's ``f(x)``: a value, or ``(value, features)``."""
+    return _split_output(r if not isinstance(r, tuple) else (np.asarray([r[0]]), np.asarray(r[1])[None]), 1)
+
+
+def _run_async(opt: Optimizer, fun: Callable[..., Any], vectorized: bool, executor: Executor,
+               q: int, budget: int, sign: float, step: Callable[[int], bool],
+               failed: Callable[[Exception], Exception]) -> None:
+    """Keep ``q`` single evaluations in flight; tell each result in submission order and ask
+    the next candidate at once (the optimiser sees the others as pending). The sequence of asks
+    and tells is fixed, so a seed gives the same run whatever the worker timing."""
+    inflight: deque[tuple[FloatArray, Future[Any]]] = deque()
+
+    def submit() -> None:
+        X = opt.ask(1)
+        inflight.append((X, executor.submit(fun, X if vectorized else X[0])))
+
+    try:
+        while len(inflight) < q and opt.n_told + len(inflight) < budget:
+            submit()
+        while inflight:
+            X, fut = inflight.popleft()
+            try:
+                out = fut.result()
+                vals, feats = _split_output(out, 1) if vectorized else _scalar_output(out)
+            except Exception as exc:
+                raise failed(exc) from exc
+            opt.tell(X, sign * vals, feats)
+            if not step(1):
+                break
+            if opt.n_told + len(inflight) < budget:
+                submit()
+    finally:
+        for _, fut in inflight:
+            fut.cancel()
 
 
 def _result(opt: Optimizer, nit: int, t0: float, message: str, success: bool, sign: float,
@@ -119,6 +155,7 @@ def minimize(
     vectorized: bool = False,
     batch_size: int | None = None,
     executor: Executor | None = None,
+    asynchronous: bool = False,
     callback: Callback | None = None,
     progress: bool = False,
     _sign: float = 1.0,
@@ -141,6 +178,10 @@ def minimize(
         vectorized: Whether ``fun`` takes a batch.
         batch_size: Candidates per ask (q); default: the optimiser's own preference.
         executor: A ``concurrent.futures.Executor`` that evaluates candidates in parallel.
+        asynchronous: With ``executor``: keep ``batch_size`` single evaluations in flight and
+            ask a new candidate as soon as the oldest one is told (results are told in
+            submission order, so the run is the same whatever the worker timing), instead of
+            waiting for whole batches.
         callback: Called with a partial result after every batch; return False to stop early.
         progress: Show a progress bar.
         **options: Options of the method (e.g. ``cp=1.0``, ``leaf_size=20`` for LaP3).
@@ -180,25 +221,39 @@ def minimize(
         bar = tqdm(total=int(budget), desc=opt.name, unit="eval")
     nit = 0
     message = "budget exhausted"
+    if asynchronous and executor is None:
+        raise ValueError("asynchronous: needs an executor")
+
+    def step(n: int) -> bool:
+        nonlocal nit, message
+        nit += 1
+        if bar is not None:
+            bar.update(n)
+            bar.set_postfix(best=f"{_sign * opt.best_value:.4g}")
+        if callback is not None:
+            if callback(_result(opt, nit, t0, "running", True, _sign, maximize)) is False:
+                message = "stopped by callback"
+                return False
+        return True
+
+    def failed(exc: Exception) -> ObjectiveError:
+        res = _result(opt, nit, t0, f"objective failed: {exc}", False, _sign, maximize)
+        return ObjectiveError(f"objective failed after {opt.n_told} evaluations: {exc}", res)
+
     try:
-        while opt.n_told < budget:
+        if asynchronous:
+            assert executor is not None
+            _run_async(opt, fun, vectorized, executor, q, int(budget), _sign, step, failed)
+        while not asynchronous and opt.n_told < budget:
             n = min(q, int(budget) - opt.n_told)
             X = opt.ask(n)
             try:
                 vals, feats = _evaluate(fun, X, vectorized, executor)
             except Exception as exc:
-                res = _result(opt, nit, t0, f"objective failed: {exc}", False, _sign, maximize)
-                raise ObjectiveError(f"objective failed after {opt.n_told} evaluations: {exc}",
-                                     res) from exc
+                raise failed(exc) from exc
             opt.tell(X, _sign * vals, feats)
-            nit += 1
-            if bar is not None:
-                bar.update(n)
-                bar.set_postfix(best=f"{_sign * opt.best_value:.4g}")
-            if callback is not None:
-                if callback(_result(opt, nit, t0, "running", True, _sign, maximize)) is False:
-                    message = "stopped by callback"
-                    break
+            if not step(n):
+                break
     finally:
         if bar is not None:
             bar.close()
