@@ -57,3 +57,21 @@ def test_killed_worker_loses_and_duplicates_no_trial(cluster, tmp_path: Path) ->
         assert s.ok and s.completed == s.total == 12
         assert len(keys) == len(set(keys)) == 12
         assert killed and killed[0] not in client.run(os.getpid).values()
+
+
+def test_evaluations_on_dask_equal_a_sequential_run(cluster) -> None:
+    """minimize's q candidates per ask on the cluster's workers (client.get_executor())."""
+    import numpy as np
+
+    import lap3
+    from lap3.tasks.synthetic import ackley
+
+    kw = dict(bounds=(-5, 10), dim=4, budget=40, method="lap3", seed=2, vectorized=True,
+              batch_size=2, n_init=10, repartition_every=10, leaf_size=8)
+    seq = lap3.minimize(ackley, **kw)
+    with distributed.Client(cluster) as client:
+        ex = client.get_executor()
+        par = lap3.minimize(ackley, executor=ex, **kw)
+        asy = lap3.minimize(ackley, executor=ex, asynchronous=True, **kw)
+    assert np.array_equal(seq.history.X, par.history.X) and seq.fun == par.fun
+    assert asy.nfev == 40 and np.isfinite(asy.fun)
