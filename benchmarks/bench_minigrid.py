@@ -11,10 +11,8 @@ JSON-lines file at once, so an interrupted run resumes (``--out``).
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -23,14 +21,15 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import numpy as np  # noqa: E402
 
-TASKS = ("DoorKey-6x6", "DoorKey-8x8", "KeyCorridorS3R3", "KeyCorridorS3R4", "MultiRoom-N4-S5",
-         "MultiRoom-N6")
-PAPER = {  # appendix tables 13, 17, 19 (mean return, 256 trials)
-    "lap3": (0.95, 0.46, -2.27, -4.37, -11.68, -113.53),
-    "lap3-mean": (0.98, 0.25, -2.36, -4.36, -11.78, -114.63),
-    "lap3-nolatent": (0.98, 0.25, -2.36, -4.36, -11.78, -114.63),  # the paper prints table 13's row
-    "lap3-phih": (0.97, 0.48, -2.19, -4.22, -10.68, -112.72),
-}
+from _trials import load_rows, run_missing  # noqa: E402
+from lap3.envs.minigrid_tasks import TASKS as _SPECS  # noqa: E402
+from lap3.runner.tables_minigrid import PAPER_RETURNS  # noqa: E402
+
+TASKS = tuple(_SPECS)
+PAPER = {label: tuple(m for m, _ in PAPER_RETURNS[row]) for label, row in (
+    ("lap3", "LaP3"), ("lap3-mean", "LaP3-mean"), ("lap3-nolatent", "LaP3-nolatent"),
+    ("lap3-phih", "LaP3-latent Φh"))}
+"""The paper's mean returns per label (appendix tables 13, 17, 19)."""
 METHODS = ("lap3", "cem", "cmaes", "random")
 """Labels: a registered method with its MiniGrid preset (:func:`lap3.tasks.minigrid.method_preset`).
 LaP3 suffixes: ``-mean``, ``-nolatent``, ``-phih`` (tables 13, 17, 19), ``-frames`` (partition on the
@@ -140,23 +139,12 @@ def main() -> None:
     for m in methods:
         method_options(m)  # fail early on a bad label
     out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    rows = [json.loads(x) for x in out.read_text().splitlines() if x.strip()] if out.exists() else []
+    rows = load_rows(out)
     have = {(r["task"], r["method"], r["seed"]) for r in rows}
     seeds = range(args.seed_offset, args.seed_offset + args.seeds)
     jobs = [(t, m, s) for s in seeds for t in tasks for m in methods if (t, m, s) not in have]
-    if not args.table and jobs:
-        from tqdm import tqdm
-
-        with out.open("a") as fh, tqdm(total=len(jobs), desc="trials") as bar, \
-                ProcessPoolExecutor(max(1, args.workers)) as ex:
-            futs = [ex.submit(one, *j, args.budget) for j in jobs]
-            for f in futs:
-                r = f.result()
-                fh.write(json.dumps(r) + "\n")
-                fh.flush()
-                rows.append(r)
-                bar.update(1)
+    if not args.table:
+        rows += run_missing(one, jobs, out, args.workers, (args.budget,))
     table([r for r in rows if r["seed"] in seeds and r["budget"] == args.budget], methods, tasks,
           args.budget)
 

@@ -21,6 +21,8 @@ from typing import Any
 
 import numpy as np
 
+from _trials import part_timer
+
 TASK, SEED, N = "DoorKey-6x6", 0, 2000
 
 
@@ -73,14 +75,7 @@ def speed() -> None:
 
     parts: dict[str, float] = {}
 
-    def timed(name: str, fn: Any) -> Any:
-        def wrapper(*a: Any, **k: Any) -> Any:
-            t0 = time.perf_counter()
-            try:
-                return fn(*a, **k)
-            finally:
-                parts[name] = parts.get(name, 0.0) + time.perf_counter() - t0
-        return wrapper
+    timed = part_timer(parts)
 
     obj = MiniGridObjective(TASK, SEED, "cnn")
     obj.rollout = timed("rollouts", obj.rollout)  # type: ignore[method-assign]

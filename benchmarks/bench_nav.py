@@ -11,10 +11,8 @@ to a JSON-lines file at once, so an interrupted run resumes (``--out``).
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +20,8 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ[_v] = "1"
 
 import numpy as np  # noqa: E402
+
+from _trials import load_rows, part_timer, run_missing  # noqa: E402
 
 PAPER = {  # table 5 (success %, 256 trials)
     "lap3-paper": (57.0, 89.1, 45.3), "cem": (25.0, 69.9, 0.4), "cmaes": (23.8, 79.7, 1.2),
@@ -126,14 +126,7 @@ def speed() -> None:
     parts: dict[str, float] = {}
     totals: dict[str, float] = {}
 
-    def timed(name: str, fn: Any) -> Any:
-        def wrapper(*a: Any, **k: Any) -> Any:
-            t = time.perf_counter()
-            try:
-                return fn(*a, **k)
-            finally:
-                parts[name] = parts.get(name, 0.0) + time.perf_counter() - t
-        return wrapper
+    timed = part_timer(parts)
 
     for latent in ("cnn", "positions"):
         parts.clear()
@@ -183,21 +176,10 @@ def main() -> None:
         return
     tasks, methods = args.tasks.split(","), args.methods.split(",")
     out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    rows = [json.loads(x) for x in out.read_text().splitlines() if x.strip()] if out.exists() else []
+    rows = load_rows(out)
     have = {(r["task"], r["method"], r["seed"]) for r in rows}
     jobs = [(t, m, s) for s in range(args.seeds) for t in tasks for m in methods if (t, m, s) not in have]
-    from tqdm import tqdm
-
-    with out.open("a") as fh, tqdm(total=len(jobs), desc="trials") as bar, \
-            ProcessPoolExecutor(max(1, args.workers)) as ex:
-        futs = [ex.submit(one, *j, args.budget) for j in jobs]
-        for f in futs:
-            r = f.result()
-            fh.write(json.dumps(r) + "\n")
-            fh.flush()
-            rows.append(r)
-            bar.update(1)
+    rows += run_missing(one, jobs, out, args.workers, (args.budget,))
     table([r for r in rows if r["seed"] < args.seeds], methods, tasks, args.budget)
 
 

@@ -17,10 +17,8 @@ Trial i is environment seed i; every finished trial is appended to the JSON-line
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +26,8 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ[_v] = "1"
 
 import numpy as np  # noqa: E402
+
+from _trials import load_rows, run_missing  # noqa: E402
 
 TASKS = ("MazeS3", "FourRooms", "SelectObj")
 PAPER = {"ilqr": (3.1, 0.8, 1.6), "ppo": (0.0, 0.0, 31.3), "lamcts-param-cnn": (10.9, 9.4, 100.0)}
@@ -79,19 +79,10 @@ def main() -> None:
     args = ap.parse_args()
     methods, tasks = args.methods.split(","), args.tasks.split(",")
     out = Path(args.out)
-    rows = [json.loads(x) for x in out.read_text().splitlines() if x.strip()] if out.exists() else []
+    rows = load_rows(out)
     have = {(r["task"], r["method"], r["seed"]) for r in rows}
     jobs = [(t, m, s) for s in range(args.seeds) for m in methods for t in tasks if (t, m, s) not in have]
-    from tqdm import tqdm
-
-    with out.open("a") as fh, tqdm(total=len(jobs), desc="trials") as bar, \
-            ProcessPoolExecutor(max(1, args.workers)) as ex:
-        for f in [ex.submit(one, *j) for j in jobs]:
-            r = f.result()
-            fh.write(json.dumps(r) + "\n")
-            fh.flush()
-            rows.append(r)
-            bar.update(1)
+    rows += run_missing(one, jobs, out, args.workers)
     print("\nsuccess % ± s.e. over environment seeds [paper, table 5/10]")
     for m in methods:
         cells = []

@@ -444,14 +444,11 @@ class DiagnosticsRecorder:
         """
         if not self.snapshots:
             raise ValueError("DiagnosticsRecorder.plot: nothing recorded yet (call record(opt))")
-        try:
-            from matplotlib.figure import Figure
-        except ImportError as e:  # pragma: no cover - depends on the environment
-            raise ImportError("DiagnosticsRecorder.plot needs matplotlib: "
-                              "pip install 'lap3[plots]' (or pip install matplotlib)") from e
+        from lap3.pictures import new_figure, save_figure
+
         h = self.history(c_values)
         t = h["n_told"]
-        fig = Figure(figsize=(10, 4))  # no pyplot: no global backend state is touched
+        fig = new_figure((10, 4))
         ax0, ax1 = fig.subplots(1, 2)
         for j, c in enumerate(h["c_values"]):
             m, s = h["z_mean"][:, j], h["z_std"][:, j]
@@ -469,7 +466,4 @@ class DiagnosticsRecorder:
         ax1.set_xlabel("evaluations")
         ax1.set_title("per-leaf c_k and L_k (appendix F.1)")
         ax1.legend(fontsize=8)
-        fig.tight_layout()
-        out = Path(path)
-        fig.savefig(out, dpi=100)
-        return out
+        return save_figure(fig, path)

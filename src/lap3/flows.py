@@ -344,9 +344,9 @@ class FlowSampler:
         self.batch_size = batch_size
         self.lr = lr
         self.n_refits = 0
-        # latents of the last leaf seen (asks one at a time revisit the same leaf)
-        self._zcache: tuple[tuple[int, tuple[int, ...], int], NDArray[np.intp], FloatArray] \
-            | None = None
+        # z of the last leaf seen, by (epoch, leaf): a leaf's samples are fixed until the next
+        # rebuild and the flow until the next refit, both of which clear it
+        self._zcache: tuple[tuple[int, tuple[int, ...]], FloatArray] | None = None
 
     @staticmethod
     def latent_space(dim: int) -> Space:
@@ -385,14 +385,10 @@ class FlowSampler:
 
     def _latents(self, ctx: LeafContext) -> FloatArray:
         """z of the leaf's samples, cached while the leaf and the flow stay the same."""
-        key = (ctx.epoch, tuple(ctx.key), self.flow._adam_t)
-        c = self._zcache
-        if (c is not None and c[0] == key and np.array_equal(c[1], ctx.indices)
-                and c[2].shape[0] == ctx.X.shape[0]):
-            return c[2]
-        Z = self.flow.forward(ctx.X)
-        self._zcache = (key, np.array(ctx.indices, copy=True), Z)
-        return Z
+        key = (ctx.epoch, tuple(ctx.key))
+        if self._zcache is None or self._zcache[0] != key:
+            self._zcache = (key, self.flow.forward(ctx.X))
+        return self._zcache[1]
 
     def observe(self, tokens: list[Any], values: FloatArray, indices: NDArray[np.intp]) -> None:
         """Forwarded to the inner sampler."""

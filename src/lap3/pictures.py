@@ -15,7 +15,12 @@ import numpy as np
 from lap3.space import FloatArray
 
 
-def _figure(size: tuple[float, float]) -> Any:
+def new_figure(size: tuple[float, float]) -> Any:
+    """A matplotlib Figure on an Agg canvas (no pyplot, no global backend state).
+
+    Raises:
+        ImportError: naming the ``plots`` extra when matplotlib is missing.
+    """
     try:
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
@@ -24,6 +29,15 @@ def _figure(size: tuple[float, float]) -> Any:
     fig = Figure(figsize=size, dpi=100)
     FigureCanvasAgg(fig)
     return fig
+
+
+def save_figure(fig: Any, path: str | Path) -> Path:
+    """Lay out ``fig`` and write it as a PNG (creating the folder); returns the path."""
+    fig.tight_layout()
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out)
+    return out
 
 
 def plot_partition_2d(opt: Any, path: str | Path, objective: Any = None, resolution: int = 160,
@@ -66,7 +80,7 @@ def plot_partition_2d(opt: Any, path: str | Path, objective: Any = None, resolut
     label = np.full(len(G), -1)
     for k, leaf in enumerate(leaves):
         label[tree.contains(leaf, Zg)] = k
-    fig = _figure((6.4, 5.6))
+    fig = new_figure((6.4, 5.6))
     ax = fig.add_subplot()
     ax.imshow(label.reshape(resolution, resolution), origin="lower", cmap="tab20", alpha=0.45,
               extent=(lo[0], hi[0], lo[1], hi[1]), aspect="auto", interpolation="nearest")
@@ -84,11 +98,7 @@ def plot_partition_2d(opt: Any, path: str | Path, objective: Any = None, resolut
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
     ax.set_title(title or f"{len(leaves)} regions, {len(X)} samples (red: selected leaf, star: best)")
-    fig.tight_layout()
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out)
-    return out
+    return save_figure(fig, path)
 
 
 def tsne_embedding(latents: FloatArray, seed: int = 0) -> FloatArray:
@@ -124,15 +134,11 @@ def plot_latent_tsne(latents: FloatArray, path: str | Path, times: FloatArray | 
     t = np.arange(len(E)) if times is None else np.asarray(times, dtype=float)
     if t.shape != (len(E),):
         raise ValueError(f"times: expected shape ({len(E)},), got {t.shape}")
-    fig = _figure((6.0, 5.0))
+    fig = new_figure((6.0, 5.0))
     ax = fig.add_subplot()
     sc = ax.scatter(E[:, 0], E[:, 1], c=t, cmap="viridis", s=8)
     fig.colorbar(sc, ax=ax, label="sampling time")
     ax.set_xticks([])
     ax.set_yticks([])
     ax.set_title(title or f"t-SNE of {len(E)} sample latents")
-    fig.tight_layout()
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out)
-    return out
+    return save_figure(fig, path)

@@ -11,11 +11,11 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from lap3.envs.minigrid_tasks import TASKS
 from lap3.runner.experiments import Experiment, Reference, Setting, register_experiment, register_task_family
 from lap3.tasks.minigrid import ABLATIONS, make_minigrid_task, method_preset, minigrid_task_names
 
-MINIGRID_TASKS = ("DoorKey-6x6", "DoorKey-8x8", "KeyCorridorS3R3", "KeyCorridorS3R4",
-                  "MultiRoom-N4-S5", "MultiRoom-N6")
+MINIGRID_TASKS = tuple(TASKS)
 MINIGRID_BUDGET = 2000
 MINIGRID_TRIALS = 256  # the paper's; `--trials 64` for the benchmark's estimate
 _SOURCE = "appendix, table {}: mean return over 256 trials"
@@ -50,62 +50,36 @@ NOLATENT_ROW: Row = ("LaP3-nolatent", "lap3", {**method_preset("lap3"), **ABLATI
                      NO_FEATURES)
 PHIH_ROW: Row = ("LaP3-latent Φh", "lap3", {**method_preset("lap3"), **ABLATIONS["phih"]}, {})
 
-_LAP3 = [(0.95, 0.03), (0.46, 0.13), (-2.27, 0.09), (-4.37, 0.13), (-11.68, 0.75), (-113.53, 4.49)]
-_MEAN = [(0.98, 0.02), (0.25, 0.13), (-2.36, 0.09), (-4.36, 0.12), (-11.78, 0.77), (-114.63, 4.53)]
-_PHIH = [(0.97, 0.02), (0.48, 0.11), (-2.19, 0.15), (-4.22, 0.13), (-10.68, 0.68), (-112.72, 4.46)]
+PAPER_RETURNS: dict[str, list[tuple[float, float]]] = {  # mean return ± s.e., 256 trials
+    "LaP3": [(0.95, 0.03), (0.46, 0.13), (-2.27, 0.09), (-4.37, 0.13), (-11.68, 0.75), (-113.53, 4.49)],
+    "LaP3-mean": [(0.98, 0.02), (0.25, 0.13), (-2.36, 0.09), (-4.36, 0.12), (-11.78, 0.77),
+                  (-114.63, 4.53)],
+    "LaP3-latent Φh": [(0.97, 0.02), (0.48, 0.11), (-2.19, 0.15), (-4.22, 0.13), (-10.68, 0.68),
+                       (-112.72, 4.46)],
+}
+"""The paper's MiniGrid rows (tables 13, 19; table 17's -nolatent row repeats -mean's digit
+for digit, so it is the same list)."""
+PAPER_RETURNS["LaP3-nolatent"] = PAPER_RETURNS["LaP3-mean"]
 
-register_experiment(Experiment(
-    name="minigrid",
-    description="MiniGrid planning over action logits: LaP3 vs CEM, CMA-ES, RS (mean return, 2000 rollouts)",
-    settings=minigrid_grid([LAP3_ROW, *BASELINE_ROWS]),
-    trials=64,
-    reference=_refs({"LaP3": _LAP3}),
-    source=_SOURCE.format(13),
-    kind="plan",
-    primary="return",
-))
 
-register_experiment(Experiment(
-    name="table13",
-    description="MiniGrid: max vs mean UCB, appendix table 13 (mean return)",
-    settings=minigrid_grid([MEAN_ROW, LAP3_ROW]),
-    trials=MINIGRID_TRIALS,
-    reference=_refs({"LaP3-mean": _MEAN, "LaP3": _LAP3}),
-    source=_SOURCE.format(13),
-    kind="plan",
-    primary="return",
-))
+def _register(name: str, description: str, rows: Sequence[Row], table: int | None,
+              trials: int = MINIGRID_TRIALS, **grid: Any) -> None:
+    """A return-first planning experiment; ``table``: the appendix table its references are from."""
+    refs = {r[0]: PAPER_RETURNS[r[0]] for r in rows if table is not None and r[0] in PAPER_RETURNS}
+    register_experiment(Experiment(
+        name=name, description=description, settings=minigrid_grid(rows, **grid), trials=trials,
+        reference=_refs(refs), source=_SOURCE.format(table) if table is not None else "",
+        kind="plan", primary="return"))
 
-register_experiment(Experiment(
-    name="table17",
-    description="MiniGrid: partition latent vs none, appendix table 17 (mean return)",
-    settings=minigrid_grid([NOLATENT_ROW, LAP3_ROW]),
-    trials=MINIGRID_TRIALS,
-    # the paper's -nolatent row repeats table 13's -mean row digit for digit
-    reference=_refs({"LaP3-nolatent": _MEAN, "LaP3": _LAP3}),
-    source=_SOURCE.format(17),
-    kind="plan",
-    primary="return",
-))
 
-register_experiment(Experiment(
-    name="table19",
-    description="MiniGrid: sampling latent Φh (CMA-ES in a RealNVP flow's latent), appendix table 19 "
-                "(mean return)",
-    settings=minigrid_grid([PHIH_ROW, LAP3_ROW]),
-    trials=MINIGRID_TRIALS,
-    reference=_refs({"LaP3-latent Φh": _PHIH, "LaP3": _LAP3}),
-    source=_SOURCE.format(19),
-    kind="plan",
-    primary="return",
-))
-
-register_experiment(Experiment(
-    name="minigrid-small",
-    description="MiniGrid with 100 rollouts on DoorKey-6x6 and MultiRoom-N4-S5, 2 trials (a quick demo)",
-    settings=minigrid_grid([LAP3_ROW, *BASELINE_ROWS], budget=100,
-                           tasks=("DoorKey-6x6", "MultiRoom-N4-S5")),
-    trials=2,
-    kind="plan",
-    primary="return",
-))
+_register("minigrid", "MiniGrid planning over action logits: LaP3 vs CEM, CMA-ES, RS (mean return, "
+          "2000 rollouts)", [LAP3_ROW, *BASELINE_ROWS], table=13, trials=64)
+_register("table13", "MiniGrid: max vs mean UCB, appendix table 13 (mean return)",
+          [MEAN_ROW, LAP3_ROW], table=13)
+_register("table17", "MiniGrid: partition latent vs none, appendix table 17 (mean return)",
+          [NOLATENT_ROW, LAP3_ROW], table=17)
+_register("table19", "MiniGrid: sampling latent Φh (CMA-ES in a RealNVP flow's latent), appendix "
+          "table 19 (mean return)", [PHIH_ROW, LAP3_ROW], table=19)
+_register("minigrid-small", "MiniGrid with 100 rollouts on DoorKey-6x6 and MultiRoom-N4-S5, 2 trials "
+          "(a quick demo)", [LAP3_ROW, *BASELINE_ROWS], table=None, trials=2, budget=100,
+          tasks=("DoorKey-6x6", "MultiRoom-N4-S5"))

@@ -177,16 +177,14 @@ class MiniGridObjective:
         Raises:
             ImportError: without matplotlib (the ``plots`` extra).
         """
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.figure import Figure
+        from lap3.pictures import new_figure, save_figure
 
         cells = self.path(plan)
         e = self._env.unwrapped
         e.reset(seed=self.seed)
         tile = 32
         img = e.get_frame(highlight=False, tile_size=tile)
-        fig = Figure(figsize=(6, 6 * img.shape[0] / img.shape[1]), dpi=100)
-        FigureCanvasAgg(fig)
+        fig = new_figure((6, 6 * img.shape[0] / img.shape[1]))
         ax = fig.add_subplot()
         ax.imshow(img)
         xy = (cells + 0.5) * tile
@@ -196,8 +194,7 @@ class MiniGridObjective:
         ax.plot(*xy[-1], "*", color="yellow", ms=14)
         ax.set_axis_off()
         ax.set_title(title or f"{self.task} seed {self.seed}")
-        fig.tight_layout()
-        fig.savefig(path)
+        save_figure(fig, path)
 
 
 def minigrid_task_names() -> list[str]:

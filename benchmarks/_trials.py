@@ -1,0 +1,49 @@
+"""Shared by the benchmark scripts: resumable JSON-lines trial runs and a per-part timer."""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+
+def load_rows(out: Path) -> list[dict[str, Any]]:
+    """The trial records already stored in ``out`` (none if it does not exist)."""
+    return [json.loads(x) for x in out.read_text().splitlines() if x.strip()] if out.exists() else []
+
+
+def run_missing(one: Callable[..., dict[str, Any]], jobs: Sequence[tuple[Any, ...]], out: Path,
+                workers: int, extra: Iterable[Any] = ()) -> list[dict[str, Any]]:
+    """Run ``one(*job, *extra)`` for every job on a process pool, appending each record to
+    ``out`` as soon as it is back (so an interrupted run resumes); returns the new records."""
+    from tqdm import tqdm
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    new: list[dict[str, Any]] = []
+    if not jobs:
+        return new
+    with out.open("a") as fh, tqdm(total=len(jobs), desc="trials") as bar, \
+            ProcessPoolExecutor(max(1, workers)) as ex:
+        for f in [ex.submit(one, *j, *extra) for j in jobs]:
+            r = f.result()
+            fh.write(json.dumps(r) + "\n")
+            fh.flush()
+            new.append(r)
+            bar.update(1)
+    return new
+
+
+def part_timer(parts: dict[str, float]) -> Callable[[str, Callable[..., Any]], Callable[..., Any]]:
+    """``timed(name, fn)`` wraps ``fn`` so that its wall time adds up in ``parts[name]``."""
+    def timed(name: str, fn: Callable[..., Any]) -> Callable[..., Any]:
+        def wrapper(*a: Any, **k: Any) -> Any:
+            t = time.perf_counter()
+            try:
+                return fn(*a, **k)
+            finally:
+                parts[name] = parts.get(name, 0.0) + time.perf_counter() - t
+        return wrapper
+    return timed
