@@ -75,3 +75,37 @@ def test_evaluations_on_dask_equal_a_sequential_run(cluster) -> None:
         asy = lap3.minimize(ackley, executor=ex, asynchronous=True, **kw)
     assert np.array_equal(seq.history.X, par.history.X) and seq.fun == par.fun
     assert asy.nfev == 40 and np.isfinite(asy.fun)
+
+
+def test_evaluations_survive_a_killed_worker(cluster) -> None:
+    """One minimize run's evaluations on the cluster; a worker is killed mid-run. Its lost
+    evaluations are recomputed elsewhere and the run equals a sequential one."""
+    import numpy as np
+
+    import lap3
+    from lap3.tasks.synthetic import ackley
+
+    def slow(X):  # nested: pickled by value, so workers need not import this test module
+        time.sleep(0.05)
+        return ackley(X)
+
+    kw = dict(bounds=(-5, 10), dim=4, budget=80, method="lap3", seed=3, vectorized=True,
+              batch_size=2, n_init=10, repartition_every=10, leaf_size=8)
+    seq = lap3.minimize(ackley, **kw)
+    with distributed.Client(cluster) as client:
+        client.run(lambda: __import__("lap3.tasks.synthetic"))
+        killed: list[int] = []
+
+        def kill_one() -> None:
+            time.sleep(0.6)
+            pid = next(iter(client.run(os.getpid).values()))
+            os.kill(pid, 9)
+            killed.append(pid)
+
+        killer = threading.Thread(target=kill_one)
+        killer.start()
+        par = lap3.minimize(slow, executor=client.get_executor(), **kw)
+        killer.join()
+        assert killed and killed[0] not in client.run(os.getpid).values()
+    assert par.nfev == 80
+    assert np.array_equal(seq.history.X, par.history.X) and seq.fun == par.fun

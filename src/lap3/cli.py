@@ -12,6 +12,7 @@ import json
 import os
 import re
 import sys
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, NoReturn
@@ -28,7 +29,9 @@ from lap3.runner.experiments import (
     get_experiment,
     make_objective,
 )
+from lap3.runner.insight import MAX_WALL_S, write_insight
 from lap3.runner.report import MissingDependencyError, format_table, write_csv, write_plots
+from lap3.runner.rerun import RerunMismatchWarning
 from lap3.runner.store import DEFAULT_DB, ResultStore
 
 EPILOG = f"""\
@@ -41,6 +44,7 @@ examples:
   lap3 bench synthetic-small --methods random --workers 2
   lap3 bench synthetic --trials 10              the appendix table 4 grid (long)
   lap3 report synthetic --csv trials.csv        table + PNG plots in lap3_out/synthetic/
+  lap3 report synthetic-small --insight         + partition and t-SNE pictures (re-runs LaP3)
 
 Results are stored per trial in an SQLite file (default ./{DEFAULT_DB}); an interrupted
 `lap3 bench` resumes where it stopped when run again with the same --db.
@@ -196,6 +200,17 @@ def build_parser() -> argparse.ArgumentParser:
                    help="folder for the plots (default lap3_out/EXPERIMENT/)")
     p.add_argument("--no-plots", action="store_true", help="do not write plots")
     p.add_argument("--csv", default=None, metavar="FILE", help="also export one line per trial")
+    p.add_argument("--insight", action=argparse.BooleanOptionalAction, default=False,
+                   help="also re-run one LaP3/LaMCTS trial per task (the lowest seed) and draw "
+                        "COLUMN-partition.png (2-D tasks: regions, samples, selected leaf) and "
+                        "COLUMN-tsne.png (t-SNE of the sample latents by sampling time) in the "
+                        "plots folder; the re-run is checked against the stored value. Off by "
+                        "default: each re-run takes as long as the trial did")
+    p.add_argument("--insight-seed", type=_nonnegative_int, default=None, metavar="SEED",
+                   help="with --insight: re-run this seed (default: the lowest stored)")
+    p.add_argument("--insight-max-wall", type=float, default=MAX_WALL_S, metavar="S",
+                   help="with --insight: skip trials that took longer than S seconds "
+                        f"(default {MAX_WALL_S:g})")
     p.set_defaults(func=cmd_report)
 
     p = sub.add_parser("list", help="list methods, tasks and experiments",
@@ -366,6 +381,30 @@ def cmd_report(args: argparse.Namespace) -> int:
                 return 1
             for path in paths:
                 print(f"wrote {path}")
+        if args.insight:
+            return _report_insight(exp, store, args)
+    return 0
+
+
+def _report_insight(exp: Any, store: ResultStore, args: argparse.Namespace) -> int:
+    """The ``--insight`` pictures of ``lap3 report``; a re-run that does not reproduce its
+    stored value is printed as one ``lap3: warning:`` line."""
+    out = Path(args.out) if args.out else Path("lap3_out") / exp.name
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", RerunMismatchWarning)
+        try:
+            paths = write_insight(exp, store, out, seed=args.insight_seed,
+                                  max_wall_s=args.insight_max_wall)
+        except MissingDependencyError as exc:
+            print(f"lap3: error: {exc}", file=sys.stderr)
+            return 1
+    for w in caught:
+        if issubclass(w.category, RerunMismatchWarning):
+            print(f"lap3: warning: {_one_line(str(w.message))}", file=sys.stderr)
+        else:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    for path in paths:
+        print(f"wrote {path}")
     return 0
 
 

@@ -29,7 +29,7 @@ from lap3.base import IntArray, Optimizer, register
 from lap3.flows import FlowSampler, RealNVP
 from lap3.latent import LatentMap, available_latents, is_latent_name, make_latent
 from lap3.partition.split import SplitConfig
-from lap3.partition.tree import Node, PartitionTree
+from lap3.partition.tree import SPLIT_POLICIES, Node, PartitionTree
 from lap3.partition.ucb import select_leaf
 from lap3.samplers import CMAESSampler, InnerSampler, LeafContext, UniformSampler
 from lap3.space import FloatArray
@@ -77,6 +77,15 @@ class LaP3Config:
         restrict_to_region: Reject candidates outside the leaf's region (LaMCTS); needs a
             latent computable from x.
         max_depth: Depth limit of the tree.
+        max_leaves: Leaf budget of the tree (None: split every node with >= N_thres samples,
+            Algorithm 2).
+        split_policy: Which leaf to split next under ``max_leaves``: ``"breadth"``
+            (Algorithm 2's queue order) or ``"diluted"`` (the largest c_k first, appendix B.5;
+            see :mod:`lap3.partition.tree`).
+        batch: How a batch ``ask(q)`` is proposed: ``"leaf"`` (one MCTS walk, all q from the
+            selected leaf, as the authors) or ``"ucb"`` (one walk per candidate, earlier
+            candidates of the batch counted as pending visits, so the batch spreads over the
+            top-UCB leaves; each leaf's sampler proposes its share).
         tree_max_samples: Build the tree on at most this many samples: the best half of them
             and a random draw from the rest (all samples while the count is below it; the
             authors' budgets never exceed it). Keeps rebuilds cheap at large budgets.
@@ -117,6 +126,9 @@ class LaP3Config:
     first_wide: bool = False
     restrict_to_region: bool = False
     max_depth: int = 64
+    max_leaves: int | None = None
+    split_policy: str = "breadth"
+    batch: str = "leaf"
     tree_max_samples: int = 2000
     sampling_latent: str = "none"
     flow_layers: int = 4
@@ -157,6 +169,16 @@ class LaP3Config:
                              f"{self.sampling_latent!r}")
         if self.popsize is not None:
             pos_int("popsize", 2)
+        if self.max_leaves is not None:
+            pos_int("max_leaves", 1)
+        if self.split_policy not in SPLIT_POLICIES:
+            raise ValueError(f"split_policy: expected one of {', '.join(SPLIT_POLICIES)}, got "
+                             f"{self.split_policy!r}")
+        if self.split_policy != "breadth" and self.max_leaves is None:
+            raise ValueError(f"split_policy: {self.split_policy!r} needs max_leaves (without a "
+                             "leaf budget every qualifying node is split, in any order)")
+        if self.batch not in ("leaf", "ucb"):
+            raise ValueError(f"batch: expected 'leaf' or 'ucb', got {self.batch!r}")
         if self.restrict_to_region and self.sampler == "cmaes" and self.persist:
             raise ValueError("restrict_to_region: needs persist=False with the cmaes sampler")
 
@@ -244,7 +266,9 @@ class LaP3(Optimizer):
         latent.fit(X, F)
         Z = np.asarray(latent.transform(X, F), dtype=float)
         self.tree = PartitionTree(Z, -values[rows], c.leaf_size, self._split,
-                                  self._entropy, self._epoch, c.max_depth)
+                                  self._entropy, self._epoch, c.max_depth,
+                                  max_leaves=c.max_leaves, split_policy=c.split_policy,
+                                  dim=self.dim)
         self._tree_rows = rows
         self._tree_best = float(self.tree.utility.max())
         self.latent_map = latent
@@ -287,23 +311,50 @@ class LaP3(Optimizer):
             else:
                 if self._needs_rebuild():
                     self.rebuild()  # step 2
-                assert self.tree is not None
-                shift, scale = self._value_scale()
-                path = select_leaf(self.tree, self._select_rng, c.cp, c.node_value, c.ucb,
-                                   shift, scale, descend=c.descend)  # step 3
+                out.append(self._propose(n - k, tickets[k:]))
+        return np.concatenate(out)
+
+    def _walk(self) -> list[Node]:
+        """One MCTS walk (step 3)."""
+        c = self.config
+        assert self.tree is not None
+        shift, scale = self._value_scale()
+        return select_leaf(self.tree, self._select_rng, c.cp, c.node_value, c.ucb, shift, scale,
+                           descend=c.descend)
+
+    def _propose(self, m: int, tickets: IntArray) -> FloatArray:
+        """``m`` candidates from the selected leaf or leaves (steps 3-4)."""
+        assert self.tree is not None
+        tree = self.tree
+        groups: dict[tuple[int, ...], tuple[list[Node], int]] = {}
+        if self.config.batch == "ucb":
+            for _ in range(m):
+                path = self._walk()
+                for node in path:
+                    node.pending += 1
+                key = path[-1].path
+                groups[key] = (path, groups[key][1] + 1 if key in groups else 1)
+        else:
+            path = self._walk()
+            for node in path:
+                node.pending += m
+            groups[path[-1].path] = (path, m)
+        out: list[FloatArray] = []
+        j = 0
+        for path, count in groups.values():
+            if not out:
                 self.last_path = path
-                leaf = path[-1]
-                rows = self._tree_rows[leaf.indices]
-                ctx_best = float(self.tree.utility[leaf.indices].max())
-                ctx = LeafContext(key=leaf.path, epoch=self._epoch, indices=rows,
-                                  X=self.store.X[rows],
-                                  utility=self.tree.utility[leaf.indices],
-                                  region=self._region_test(path),
-                                  holds_best=bool(ctx_best >= self._tree_best))
-                Xs, tokens = self.sampler.propose(ctx, n - k)  # step 4
-                for j, tok in enumerate(tokens):
-                    self._ticket_info[int(tickets[k + j])] = (self._epoch, path, tok)
-                out.append(self.space.clip(np.asarray(Xs, dtype=float)))
+            leaf = path[-1]
+            rows = self._tree_rows[leaf.indices]
+            ctx = LeafContext(key=leaf.path, epoch=self._epoch, indices=rows,
+                              X=self.store.X[rows], utility=tree.utility[leaf.indices],
+                              region=self._region_test(path),
+                              holds_best=bool(tree.utility[leaf.indices].max() >= self._tree_best))
+            Xs, tokens = self.sampler.propose(ctx, count)  # step 4
+            for tok in tokens:
+                self._ticket_info[int(tickets[j])] = (self._epoch, path, tok)
+                j += 1
+            out.append(self.space.clip(np.asarray(Xs, dtype=float)))
         return np.concatenate(out)
 
     def _value_scale(self) -> tuple[float, float]:
@@ -326,6 +377,7 @@ class LaP3(Optimizer):
             epoch, path, tok = info
             if epoch == self._epoch:
                 for node in path:  # step 5: credit the leaf and its ancestors
+                    node.pending -= 1
                     node.credit(-float(v))
             toks.append(tok)
             vals.append(float(v))

@@ -7,22 +7,37 @@ path) alone, so the lazily built tree is exactly the tree a full breadth-first b
 queue) would give; only the cost differs: a selection touches one root-to-leaf path instead of
 every node.
 
+Splitting policy. Algorithm 2 splits every node holding at least N_thres samples. With a leaf
+budget ``max_leaves`` the tree is instead grown eagerly, one split at a time, until it has that
+many leaves; ``split_policy`` says which splittable leaf goes next:
+
+* ``"breadth"``: Algorithm 2's queue order (shallowest first), truncated at the budget;
+* ``"diluted"``: the most diluted region first (appendix B.5): the leaf with the largest
+  c_k at z_k = 0.5 (:func:`lap3.diagnostics.c_k_estimate`, d = the search space's dimension).
+  Theorem 1's bound grows with C_good = ||c_k||_d ~ max_k c_k in high dimension, so splitting
+  the region with the highest c_k reduces it most.
+
+Without a budget both policies give the full tree of Algorithm 2.
+
 Utilities are "higher is better" (utility = -value of the minimised objective).
 """
 
 from __future__ import annotations
 
+import heapq
 from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 
+from lap3.diagnostics import c_k_estimate
 from lap3.partition.split import SplitConfig, SplitResult, split_node
 from lap3.space import FloatArray
 
 IntArray = NDArray[np.intp]
 
 _TREE_STREAM = 101  # spawn-key prefix of the per-node streams
+SPLIT_POLICIES = ("breadth", "diluted")
 
 
 @dataclass(eq=False)
@@ -35,6 +50,8 @@ class Node:
         n: Visit count: samples at build time plus samples credited since (step 5).
         vmax: Max utility (LaP3's node value).
         vsum: Sum of utilities (for the mean value of LaMCTS).
+        pending: Candidates asked through this node whose values are not told yet (counted
+            as visits by UCB, so a batch or asynchronous asks spread over the tree).
         split: The boundary, once split; None for a leaf or an unsplittable node.
         children: (good, bad) once split.
     """
@@ -48,6 +65,7 @@ class Node:
     children: tuple[Node, Node] | None = None
     expanded: bool = False
     parent: Node | None = field(default=None, repr=False)
+    pending: int = 0
 
     @property
     def depth(self) -> int:
@@ -78,10 +96,15 @@ class PartitionTree:
         entropy: Seed entropy of the owning optimiser.
         epoch: Rebuild counter (part of every node's random stream).
         max_depth: Optional depth limit.
+        max_leaves: Leaf budget; None splits every qualifying node (Algorithm 2).
+        split_policy: ``"breadth"`` or ``"diluted"``: which leaf to split next under a leaf
+            budget (see the module docstring).
+        dim: The search space's dimension d (for c_k under ``"diluted"``).
     """
 
     def __init__(self, Z: FloatArray, utility: FloatArray, leaf_size: int, config: SplitConfig,
-                 entropy: int, epoch: int, max_depth: int = 64) -> None:
+                 entropy: int, epoch: int, max_depth: int = 64, max_leaves: int | None = None,
+                 split_policy: str = "breadth", dim: int | None = None) -> None:
         if Z.shape[0] != utility.shape[0]:
             raise ValueError("Z and utility must have the same number of rows")
         self.Z = Z
@@ -91,8 +114,55 @@ class PartitionTree:
         self.entropy = entropy
         self.epoch = epoch
         self.max_depth = max_depth
+        if split_policy not in SPLIT_POLICIES:
+            raise ValueError(f"split_policy: expected one of {', '.join(SPLIT_POLICIES)}, "
+                             f"got {split_policy!r}")
+        if max_leaves is not None and max_leaves < 1:
+            raise ValueError(f"max_leaves: expected an integer >= 1 or None, got {max_leaves!r}")
         idx = np.arange(Z.shape[0])
         self.root = self._make_node(idx, ())
+        self.max_leaves = max_leaves
+        self.split_policy = split_policy
+        self.dim = int(dim) if dim is not None else int(Z.shape[1])
+        if max_leaves is not None:
+            self._grow(max_leaves)
+
+    def _priority(self, node: Node, order: int) -> tuple[float, int]:
+        """Sort key of a splittable leaf (smallest goes first)."""
+        if self.split_policy == "diluted":
+            c = c_k_estimate(-self.utility[node.indices], 0.5, dim=self.dim)
+            return (-c, order)
+        return (0.0, order)
+
+    def _grow(self, max_leaves: int) -> None:
+        """Split one leaf at a time by the policy until ``max_leaves`` leaves (eager build).
+
+        Leaves left unsplit are marked expanded with no children, so lazy selection walks
+        see exactly this tree.
+        """
+        frontier: list[tuple[tuple[float, int], Node]] = []  # keys are unique
+        counter = 0
+
+        def push(node: Node) -> None:
+            nonlocal counter
+            if node.indices.size >= self.leaf_size and node.depth < self.max_depth:
+                heapq.heappush(frontier, (self._priority(node, counter), node))
+            else:
+                node.expanded = True
+            counter += 1
+
+        push(self.root)
+        leaves = 1
+        while frontier and leaves < max_leaves:
+            node = heapq.heappop(frontier)[1]
+            ch = self.expand(node)
+            if ch is None:
+                continue
+            leaves += 1
+            push(ch[0])
+            push(ch[1])
+        for _, rest in frontier:
+            rest.expanded = True
 
     def _make_node(self, idx: IntArray, path: tuple[int, ...], parent: Node | None = None) -> Node:
         u = self.utility[idx]

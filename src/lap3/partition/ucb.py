@@ -1,8 +1,10 @@
 """Selection (SPEC 1.3): the MCTS walk by UCB on the node's max value (LaP3) or mean (LaMCTS).
 
 UCB(child) = v(child) + 2 Cp sqrt(2 g(n_parent) / n_child), with g = sqrt (the authors' code) or
-log (the paper's text). With ``scale`` the values are divided by the observed utility range, so
-Cp is scale-free. Ties are broken at random with the optimiser's generator.
+log (the paper's text). Visit counts n include the node's pending candidates (asked, not yet
+told), so that the walks of one batch, or of asynchronous asks, spread over the tree. With
+``scale`` the values are divided by the observed utility range, so Cp is scale-free. Ties are
+broken at random with the optimiser's generator.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ def ucb_scores(children: list[Node], n_parent: int, cp: float, value: str, form:
     out = np.empty(len(children))
     for i, c in enumerate(children):
         v = c.vmax if value == "max" else c.mean
-        out[i] = (v - shift) / scale + 2.0 * cp * math.sqrt(2.0 * g / max(c.n, 1))
+        out[i] = (v - shift) / scale + 2.0 * cp * math.sqrt(2.0 * g / max(c.n + c.pending, 1))
     return out
 
 
@@ -46,7 +48,8 @@ def select_leaf(tree: PartitionTree, rng: np.random.Generator, cp: float, value:
     """
     if not descend:
         leaves = tree.build_all()
-        scores = ucb_scores(leaves, tree.root.n, cp, value, form, shift, scale)
+        scores = ucb_scores(leaves, tree.root.n + tree.root.pending, cp, value, form, shift,
+                            scale)
         leaf = leaves[_argmax_random(scores, rng)]
         path = [leaf]
         while path[-1].parent is not None:
@@ -59,5 +62,6 @@ def select_leaf(tree: PartitionTree, rng: np.random.Generator, cp: float, value:
         ch = tree.expand(path[-1])
         if ch is None:
             return path
-        scores = ucb_scores(list(ch), path[-1].n, cp, value, form, shift, scale)
+        scores = ucb_scores(list(ch), path[-1].n + path[-1].pending, cp, value, form, shift,
+                            scale)
         path.append(ch[_argmax_random(scores, rng)])

@@ -24,7 +24,7 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
-from lap3.base import get_optimizer_class, make_optimizer
+from lap3.base import Optimizer, get_optimizer_class, make_optimizer
 from lap3.minimize import minimize
 from lap3.planner import Planner
 from lap3.runner.experiments import Experiment, Setting, make_objective, task_family
@@ -128,18 +128,31 @@ the search are unchanged in kind; the authors' loop evaluated one candidate per 
 def run_trial(job: Job) -> TrialOutcome:
     """Run one trial in this process: ``minimize(task, task.space, budget, method, seed)``, or
     for a :class:`PlanningTask` (built for environment seed ``job.seed``), a planning trial."""
+    return run_trial_with_optimizer(job)[0]
+
+
+def run_trial_with_optimizer(job: Job) -> tuple[TrialOutcome, Optimizer | None]:
+    """:func:`run_trial`, also returning the finished optimiser (what the table cannot hold:
+    its samples, partition tree and latent map; see :mod:`lap3.runner.rerun`).
+
+    Returns:
+        The outcome, identical to :func:`run_trial`'s, and the optimiser after its last tell
+        (for a planning trial, the optimiser of the planner's one plan).
+    """
     s = job.setting
     task = make_objective(s.task, seed=job.seed, **dict(s.task_kwargs))
     if isinstance(task, PlanningTask):
-        return run_planning_trial(job, task)
+        return _planning_trial(job, task)
     res = minimize(task, task.space, s.budget, method=s.method, seed=job.seed,
                    vectorized=bool(getattr(task, "vectorized", True)), **dict(s.options))
     best = res.history.best_so_far
     optimum = getattr(task, "optimum", None)
     if optimum is None:
-        return TrialOutcome(job, float(res.fun), None, int(res.nfev), best, float(res.wall_time))
-    return TrialOutcome(job, float(res.fun), float(res.fun) - float(optimum), int(res.nfev),
-                        best - float(optimum), float(res.wall_time))
+        out = TrialOutcome(job, float(res.fun), None, int(res.nfev), best, float(res.wall_time))
+    else:
+        out = TrialOutcome(job, float(res.fun), float(res.fun) - float(optimum), int(res.nfev),
+                           best - float(optimum), float(res.wall_time))
+    return out, res.optimizer
 
 
 def run_planning_trial(job: Job, task: PlanningTask) -> TrialOutcome:
@@ -149,6 +162,11 @@ def run_planning_trial(job: Job, task: PlanningTask) -> TrialOutcome:
     ``value`` and ``trace`` are the best return found and the best-so-far return after each
     rollout; ``metrics`` holds the task's outcome (``success``, ``return``, ...).
     """
+    return _planning_trial(job, task)[0]
+
+
+def _planning_trial(job: Job, task: PlanningTask) -> tuple[TrialOutcome, Optimizer | None]:
+    """:func:`run_planning_trial` and the optimiser of the plan."""
     s = job.setting
     options = dict(s.options)
     if options.get("latent") == TASK_LATENT:
@@ -161,8 +179,9 @@ def run_planning_trial(job: Job, task: PlanningTask) -> TrialOutcome:
     res = planner.last_result
     assert res is not None
     metrics = {k: float(v) for k, v in task.outcome(plan).items()}
-    return TrialOutcome(job, float(res.fun), None, int(res.nfev), res.history.best_so_far,
-                        float(res.wall_time), metrics)
+    out = TrialOutcome(job, float(res.fun), None, int(res.nfev), res.history.best_so_far,
+                       float(res.wall_time), metrics)
+    return out, res.optimizer
 
 
 def _safe_trial(job: Job) -> TrialOutcome | Failure:
