@@ -23,6 +23,7 @@ from lap3.runner.experiments import (
     register_experiment,
     register_task_family,
 )
+from lap3.runner.insight import write_insight
 from lap3.runner.report import (
     MissingDependencyError,
     format_table,
@@ -30,6 +31,7 @@ from lap3.runner.report import (
     write_csv,
     write_plots,
 )
+from lap3.runner.rerun import Rerun, rerun_trial
 from lap3.runner.store import DEFAULT_DB, ResultStore, TrialRecord
 from lap3.runner.tables import nav_grid  # registers the paper's tables and the nav tasks
 from lap3.runner.tables_minigrid import minigrid_grid  # registers the MiniGrid tables and tasks
@@ -41,6 +43,7 @@ __all__ = [
     "Job",
     "MissingDependencyError",
     "Reference",
+    "Rerun",
     "ResultStore",
     "RunSummary",
     "Setting",
@@ -55,9 +58,11 @@ __all__ = [
     "nav_grid",
     "register_experiment",
     "register_task_family",
+    "rerun_trial",
     "run_experiment",
     "run_trial",
     "summarize",
+    "write_insight",
     "write_csv",
     "write_plots",
 ]
