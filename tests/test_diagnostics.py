@@ -198,6 +198,17 @@ def test_recorder_does_not_change_the_run() -> None:
     assert np.all((h["z_mean"][-1] >= 0) & (h["z_mean"][-1] <= 1))
 
 
+def test_recorder_as_minimize_callback() -> None:
+    rec = DiagnosticsRecorder(c_values=[1.0])
+    kw = dict(bounds=(-5, 5), dim=3, budget=60, seed=1, vectorized=True, batch_size=5,
+              n_init=10, repartition_every=10, leaf_size=8)
+    with_rec = lap3.minimize(lambda X: (X**2).sum(1), callback=rec, **kw)
+    plain = lap3.minimize(lambda X: (X**2).sum(1), **kw)
+    assert with_rec.nfev == 60 and np.array_equal(with_rec.history.X, plain.history.X)
+    assert [s["n_told"] for s in rec.snapshots] == list(range(5, 65, 5))
+    assert rec.snapshots[-1]["leaves"] and rec.history()["z_mean"].shape == (12, 1)
+
+
 def test_recorder_plot_png(tmp_path: object) -> None:
     pytest.importorskip("matplotlib")
     from pathlib import Path

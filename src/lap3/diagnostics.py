@@ -332,10 +332,18 @@ def region_diagnostics(opt: Any, *, z_k: float = 0.5, c_values: Sequence[float] 
 class DiagnosticsRecorder:
     """Callback-style recorder of per-leaf diagnostics over a run (figure 9 style plots).
 
-    Call :meth:`record` after each ``tell`` (or as often as wanted). Leaf statistics depend
-    only on the tree, so they are computed once per rebuild and shared by later snapshots.
+    Call :meth:`record` after each ``tell`` (or as often as wanted), or pass the recorder as
+    the ``callback`` of :func:`lap3.minimize` / :class:`lap3.Planner`, which calls it with the
+    partial result after every batch. Leaf statistics depend only on the tree, so they are
+    computed once per rebuild and shared by later snapshots.
 
     Example::
+
+        rec = DiagnosticsRecorder()
+        lap3.minimize(f, bounds, 500, callback=rec)
+        rec.plot("diagnostics.png")
+
+    or by hand::
 
         rec = DiagnosticsRecorder()
         for _ in range(20):
@@ -387,6 +395,10 @@ class DiagnosticsRecorder:
                 "dim": self.dim if self.dim is not None else int(opt.dim)}
         self.snapshots.append(snap)
         return snap
+
+    def __call__(self, result: Any) -> None:
+        """The :func:`lap3.minimize` callback: record ``result.optimizer`` (never stops the run)."""
+        self.record(result.optimizer)
 
     def _auto_c_values(self) -> list[float]:
         if self.c_values:
