@@ -37,7 +37,9 @@ METHODS = ("lap3", "lap3-paper", "cem", "cmaes", "random", "lamcts", "voot", "ra
 ``lap3-paper`` the authors'. Suffixes: ``-ar`` searches AR(1)-correlated action coordinates
 (rho = AR_RHO, :class:`lap3.action_noise.AR1Actions`), ``-s<sigma>`` sets CEM/CMA-ES's sigma,
 ``-pos`` partitions on the agent's positions instead of the CNN; ``-mean``, ``-nolatent``,
-``-notree``, ``-noucb`` are LaP3's ablations of table 7, ``-cp<c>`` sets Cp (table 11)."""
+``-notree``, ``-noucb`` are LaP3's ablations of table 7, ``-cp<c>`` sets Cp (table 11),
+``-L<n>`` caps the tree at n leaves and ``-dil`` splits the most diluted leaf first (appendix
+B.5; with ``-L<n>``)."""
 AR_RHO = 0.9
 ABLATIONS: dict[str, dict[str, Any]] = {
     "mean": {"node_value": "mean"}, "nolatent": {"latent": "x"}, "notree": {"descend": False},
@@ -63,6 +65,10 @@ def method_options(label: str, task: str) -> tuple[str, dict[str, Any], str, flo
                 opts.update(ABLATIONS[m])
             elif m.startswith("cp") and m[2:].replace(".", "").isdigit():
                 opts["cp"] = float(m[2:])
+            elif m.startswith("L") and m[1:].isdigit():
+                opts["max_leaves"] = int(m[1:])
+            elif m == "dil":
+                opts["split_policy"] = "diluted"
         if "nolatent" in mods:
             latent = "none"
         return "lap3", opts, latent, rho
