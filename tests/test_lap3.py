@@ -91,8 +91,13 @@ def test_minimize_scalar_batched_and_executor_agree():
     b = lap3.minimize(sphere, vectorized=True, **kw)
     with ThreadPoolExecutor(2) as ex:
         c = lap3.minimize(lambda x: float(sphere(x)[0]), executor=ex, **kw)
+        d = lap3.minimize(sphere, vectorized=True, executor=ex, batch_size=5, chunk_size=2, **kw)
+        e = lap3.minimize(sphere, vectorized=True, batch_size=5, **kw)
     assert a.fun == b.fun == c.fun
     assert np.array_equal(a.history.X, c.history.X)
+    assert np.array_equal(d.history.X, e.history.X) and d.fun == e.fun
+    with pytest.raises(ValueError, match="chunk_size"):
+        lap3.minimize(sphere, vectorized=True, chunk_size=0, **kw)
 
 
 def test_maximize_reports_in_reward_sign():

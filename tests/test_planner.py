@@ -148,3 +148,23 @@ def test_bad_arguments() -> None:
                   evaluate=lambda s, X: np.zeros(X.shape[0] + 1))
     with pytest.raises(ObjectiveError, match="expected 1 values"):
         bad.plan(START)
+
+
+def test_executor_plans_equal_sequential_plans() -> None:
+    from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
+
+    ref = make(batch_size=10, latent="features")
+    want = ref.plan(START)
+    feats = ref.last_result.optimizer.store.features
+    with ThreadPoolExecutor(2) as threads, ProcessPoolExecutor(2) as procs:
+        for ex, chunk in ((threads, None), (threads, 4), (procs, 5)):
+            p = make(batch_size=10, latent="features", executor=ex, chunk_size=chunk)
+            assert np.array_equal(p.plan(START), want)
+            assert np.array_equal(p.last_result.optimizer.store.features, feats)
+        a = make(batch_size=4, executor=threads, asynchronous=True).plan(START)
+        b = make(batch_size=4, executor=threads, asynchronous=True).plan(START)
+        assert np.array_equal(a, b)
+    with pytest.raises(ValueError, match="asynchronous"):
+        make(asynchronous=True)
+    with pytest.raises(ValueError, match="chunk_size"):
+        make(chunk_size=0)

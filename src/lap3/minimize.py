@@ -67,14 +67,16 @@ def _split_output(out: Any, n: int) -> tuple[FloatArray, FloatArray | None]:
 
 
 def _evaluate(
-    fun: Callable[..., Any], X: FloatArray, vectorized: bool, executor: Executor | None
+    fun: Callable[..., Any], X: FloatArray, vectorized: bool, executor: Executor | None,
+    chunk_size: int = 1,
 ) -> tuple[FloatArray, FloatArray | None]:
     n = X.shape[0]
     if vectorized:
         if executor is None:
             return _split_output(fun(X), n)
-        parts = list(executor.map(fun, [X[i : i + 1] for i in range(n)]))
-        outs = [_split_output(p, 1) for p in parts]
+        pieces = [X[i : i + chunk_size] for i in range(0, n, chunk_size)]
+        parts = list(executor.map(fun, pieces))
+        outs = [_split_output(p, x.shape[0]) for p, x in zip(parts, pieces, strict=True)]
     else:
         rows = list(executor.map(fun, list(X))) if executor is not None else [fun(x) for x in X]
         outs = [_scalar_output(r) for r in rows]
@@ -156,6 +158,7 @@ def minimize(
     batch_size: int | None = None,
     executor: Executor | None = None,
     asynchronous: bool = False,
+    chunk_size: int | None = None,
     callback: Callback | None = None,
     progress: bool = False,
     _sign: float = 1.0,
@@ -182,6 +185,10 @@ def minimize(
             ask a new candidate as soon as the oldest one is told (results are told in
             submission order, so the run is the same whatever the worker timing), instead of
             waiting for whole batches.
+        chunk_size: With ``executor`` and ``vectorized=True``: candidates per executor task
+            (default 1). A batch of q is sent as ceil(q / chunk_size) calls of ``fun`` on row
+            blocks, so a vectorised simulator keeps its batching on each worker; results are the
+            same for any chunk size. Asynchronous mode always sends single candidates.
         callback: Called with a partial result after every batch; return False to stop early.
         progress: Show a progress bar.
         **options: Options of the method (e.g. ``cp=1.0``, ``leaf_size=20`` for LaP3).
@@ -212,6 +219,10 @@ def minimize(
     if batch_size is not None and (not isinstance(batch_size, int | np.integer) or batch_size < 1):
         raise ValueError(f"batch_size: expected a positive integer, got {batch_size!r}")
     q = int(batch_size) if batch_size is not None else opt.batch_hint
+    if chunk_size is not None and (isinstance(chunk_size, bool)
+                                   or not isinstance(chunk_size, int | np.integer) or chunk_size < 1):
+        raise ValueError(f"chunk_size: expected a positive integer, got {chunk_size!r}")
+    chunk = int(chunk_size) if chunk_size is not None else 1
     maximize = _sign < 0
     t0 = time.perf_counter()
     bar = None
@@ -248,7 +259,7 @@ def minimize(
             n = min(q, int(budget) - opt.n_told)
             X = opt.ask(n)
             try:
-                vals, feats = _evaluate(fun, X, vectorized, executor)
+                vals, feats = _evaluate(fun, X, vectorized, executor, chunk)
             except Exception as exc:
                 raise failed(exc) from exc
             opt.tell(X, _sign * vals, feats)

@@ -24,6 +24,7 @@ actions, so nothing outside the planner changes. ``rho = 0`` (default) is the pa
 from __future__ import annotations
 
 from collections.abc import Callable
+from concurrent.futures import Executor
 from typing import Any
 
 import numpy as np
@@ -43,6 +44,23 @@ def _pos_int(name: str, v: Any) -> int:
     if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
         raise ValueError(f"{name}: expected a positive integer, got {v!r}")
     return int(v)
+
+
+class _Rollouts:
+    """The objective of one plan: candidates x -> ``evaluate(state, actions)``. A class, not a
+    closure, so that it pickles for process and cluster executors whenever ``evaluate`` and
+    ``state`` do."""
+
+    def __init__(self, evaluate: Evaluate, state: Any, basis: AR1Actions, horizon: int,
+                 action_dim: int) -> None:
+        self.evaluate = evaluate
+        self.state = state
+        self.basis = basis
+        self.shape = (horizon, action_dim)
+
+    def __call__(self, X: FloatArray) -> Any:
+        seqs = self.basis.to_actions(np.asarray(X, dtype=float).reshape(-1, *self.shape))
+        return self.evaluate(self.state, seqs)
 
 
 class Planner:
@@ -66,6 +84,14 @@ class Planner:
             coordinates (see the module docstring; 0: search the actions directly).
         progress: Show a progress bar during each plan.
         callback: Passed to :func:`lap3.maximize` (return False to stop a plan early).
+        executor: A ``concurrent.futures.Executor`` (threads, processes, Dask's
+            ``client.get_executor()``) that runs the rollouts of each batch in parallel; a plan
+            is the same as without it for the same seed and batch size. ``evaluate`` and the
+            state must pickle for process or cluster executors.
+        asynchronous: With ``executor``: keep ``batch_size`` rollouts in flight (see
+            :func:`lap3.minimize`).
+        chunk_size: With ``executor``: candidate sequences per task (default 1), so that a
+            batched simulator rolls out blocks on each worker.
         **method_options: Options of the optimiser (e.g. ``cp=2.0`` for LaP3), validated here.
 
     Attributes:
@@ -82,7 +108,9 @@ class Planner:
                  evaluate: Evaluate, replan_every: int | None = None, budget: int = 2000,
                  sigma0: float = 8.0, seed: int = 0, batch_size: int | None = None,
                  warm_start_eval: bool = True, action_corr: float = 0.0, progress: bool = False,
-                 callback: Callback | None = None, **method_options: Any) -> None:
+                 callback: Callback | None = None, executor: Executor | None = None,
+                 asynchronous: bool = False, chunk_size: int | None = None,
+                 **method_options: Any) -> None:
         self.horizon = _pos_int("horizon", horizon)
         self.action_dim = _pos_int("action_dim", action_dim)
         self.budget = _pos_int("budget", budget)
@@ -98,6 +126,10 @@ class Planner:
             raise ValueError(f"sigma0: expected a finite positive number, got {sigma0!r}")
         if batch_size is not None:
             batch_size = _pos_int("batch_size", batch_size)
+        if chunk_size is not None:
+            chunk_size = _pos_int("chunk_size", chunk_size)
+        if asynchronous and executor is None:
+            raise ValueError("asynchronous: needs an executor")
         if not isinstance(method, str):
             raise TypeError(f"method: expected a registered optimiser name, got {method!r}")
         make_config(get_optimizer_class(method), method_options)  # fail early on bad options
@@ -110,6 +142,9 @@ class Planner:
         self.warm_start_eval = bool(warm_start_eval)
         self.progress = bool(progress)
         self.callback = callback
+        self.executor = executor
+        self.asynchronous = bool(asynchronous)
+        self.chunk_size = chunk_size
         self.method_options = dict(method_options)
         self.reset(seed)
 
@@ -167,10 +202,7 @@ class Planner:
             The best action sequence found, shape (H, A); :attr:`last_result` has the rest.
         """
         opt = self.new_optimizer(warm_start)
-        H, A = self.horizon, self.action_dim
-
-        def fun(X: FloatArray) -> Any:
-            return self.evaluate(state, self.basis.to_actions(np.asarray(X, dtype=float).reshape(-1, H, A)))
+        fun = _Rollouts(self.evaluate, state, self.basis, self.horizon, self.action_dim)
 
         if warm_start is not None and self.warm_start_eval:
             x0 = opt.space.x0[None, :].copy()
@@ -180,7 +212,8 @@ class Planner:
             opt.tell(x0, -returns, feats)
         res = maximize(fun, None, self.budget, method=opt, vectorized=True,
                        batch_size=self.batch_size, progress=self.progress,
-                       callback=self.callback)
+                       callback=self.callback, executor=self.executor,
+                       asynchronous=self.asynchronous, chunk_size=self.chunk_size)
         self.n_plans += 1
         self.last_result = res
         return self.basis.to_actions(np.asarray(res.x, dtype=float)[None])[0]
