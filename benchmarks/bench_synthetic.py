@@ -34,6 +34,9 @@ CASES = {  # name: (function, dim, budget, paper LaP3 value from table 4)
     "levy-100": ("levy", 100, 10000, 11.95),
 }
 METHODS = ["lap3", "lamcts", "cmaes", "cem", "voo", "random", "ngopt"]
+LABELS: dict[str, tuple[str, dict[str, Any]]] = {  # extra labels: (method, options)
+    "lap3-turbo": ("lap3", {"sampler": "turbo"}),  # the paper's inner solver in 20-D (table 4)
+}
 
 
 class Timed:
@@ -81,8 +84,9 @@ def one(case: str, method: str, seed: int) -> dict[str, Any]:
     else:
         # One candidate per ask for every method: the per-evaluation overhead is then
         # comparable with NGOpt's one-at-a-time loop.
-        best = float(lap3.minimize(f, task.space, budget, method=method, seed=seed,
-                                   vectorized=True, batch_size=1).fun)
+        name_opts = LABELS.get(method, (method, {}))
+        best = float(lap3.minimize(f, task.space, budget, method=name_opts[0], seed=seed,
+                                   vectorized=True, batch_size=1, **name_opts[1]).fun)
     wall = time.perf_counter() - t0
     return {"case": case, "method": method, "seed": seed, "regret": best - task.optimum,
             "wall": wall, "overhead_per_eval": (wall - f.seconds) / budget}

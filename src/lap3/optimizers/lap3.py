@@ -33,6 +33,7 @@ from lap3.partition.tree import SPLIT_POLICIES, Node, PartitionTree
 from lap3.partition.ucb import select_leaf
 from lap3.samplers import CMAESSampler, InnerSampler, LeafContext, UniformSampler
 from lap3.space import FloatArray
+from lap3.turbo import TuRBOSampler
 
 # Child-stream keys (see Optimizer.child_rng).
 _RNG_SELECT, _RNG_SAMPLER, _RNG_INIT, _RNG_FLOW = 11, 12, 13, 14  # distinct from the baselines
@@ -63,7 +64,9 @@ class LaP3Config:
         value_weight: Weight of the value column in 2-means.
         svm_c: First SVM C (retried x10 up to 1e10).
         svm_max_samples: Cap on SVM training samples per node.
-        sampler: ``"cmaes"`` or ``"uniform"``.
+        sampler: ``"cmaes"``, ``"uniform"`` or ``"turbo"`` (TuRBO-1 trust regions with a GP,
+            the original LaMCTS's inner solver, appendix table 21; :mod:`lap3.turbo`).
+        turbo_batch: Candidates per TuRBO Thompson-sampling batch.
         persist: Keep CMA-ES runs alive across selections and rebuilds (lap3) or restart
             each selection (authors).
         popsize: CMA-ES population (None: 4 + 3 ln D).
@@ -116,6 +119,7 @@ class LaP3Config:
     svm_c: float = 1.0
     svm_max_samples: int = 500
     sampler: str = "cmaes"
+    turbo_batch: int = 5
     persist: bool = True
     popsize: int | None = None
     top_k: int = 20
@@ -143,7 +147,7 @@ class LaP3Config:
                 raise ValueError(f"{name}: expected an integer >= {low}, got {v!r}")
 
         for name, low in (("n_init", 1), ("leaf_size", 4), ("repartition_every", 1),
-                          ("top_k", 1), ("max_streams", 1), ("max_depth", 1),
+                          ("top_k", 1), ("max_streams", 1), ("turbo_batch", 1), ("max_depth", 1),
                           ("svm_max_samples", 8), ("tree_max_samples", 16),
                           ("flow_layers", 1), ("flow_hidden", 1), ("flow_steps", 0),
                           ("flow_max_samples", 2)):
@@ -160,8 +164,8 @@ class LaP3Config:
             raise ValueError(f"ucb: expected 'sqrt' or 'log', got {self.ucb!r}")
         if self.node_value not in ("max", "mean"):
             raise ValueError(f"node_value: expected 'max' or 'mean', got {self.node_value!r}")
-        if self.sampler not in ("cmaes", "uniform"):
-            raise ValueError(f"sampler: expected 'cmaes' or 'uniform', got {self.sampler!r}")
+        if self.sampler not in ("cmaes", "uniform", "turbo"):
+            raise ValueError(f"sampler: expected 'cmaes', 'uniform' or 'turbo', got {self.sampler!r}")
         if not is_latent_name(self.latent):
             raise ValueError(f"latent: unknown {self.latent!r}; choose from {', '.join(available_latents())}")
         if self.sampling_latent not in ("none", "realnvp"):
@@ -216,6 +220,9 @@ class LaP3(Optimizer):
                                         persist=c.persist, max_streams=c.max_streams,
                                         first_from_prior=c.first_from_prior,
                                         first_wide=c.first_wide)
+        elif c.sampler == "turbo":
+            self.sampler = TuRBOSampler(sspace, srng, batch=c.turbo_batch,
+                                        max_regions=c.max_streams)
         else:
             self.sampler = UniformSampler(sspace, srng)
         self.flow_sampler: FlowSampler | None = None
