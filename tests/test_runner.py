@@ -238,7 +238,7 @@ def test_validation_before_running(tmp_path: Path) -> None:
     with ResultStore(tmp_path / "r.sqlite") as st:
         with pytest.raises(ValueError, match="no-such-method not registered"):
             run_experiment(bad, st, workers=1)
-        with pytest.raises(ValueError, match="RS on Toy-2D: random: unknown option"):
+        with pytest.raises(ValueError, match="RS on Toy-2D: method random: unknown option"):
             run_experiment(opt, st, workers=1)
         with pytest.raises(ValueError, match="workers"):
             run_experiment(TOY, st, workers=0)

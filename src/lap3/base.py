@@ -267,11 +267,11 @@ def make_config(klass: type[Optimizer], options: dict[str, Any]) -> Any:
     unknown = sorted(set(options) - fields)
     if unknown:
         valid = ", ".join(sorted(fields)) or "(none)"
-        raise ValueError(f"{klass.name}: unknown option(s) {', '.join(unknown)}; valid: {valid}")
+        raise ValueError(f"method {klass.name}: unknown option(s) {', '.join(unknown)}; valid: {valid}")
     try:
         return klass.Config(**options)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{klass.name}: {exc}") from exc
+        raise ValueError(f"method {klass.name}: {exc}") from exc
 
 
 def config_to_dict(config: Any) -> dict[str, Any]:
