@@ -3,6 +3,8 @@ spread over the top-UCB leaves by pending visits."""
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import lap3
 from lap3 import Space
@@ -121,3 +123,18 @@ def test_options_reproducible_resumable_and_improve(opts):
     res = lap3.minimize(ackley, (-5, 10), 90, method="lap3", dim=3, seed=9, vectorized=True,
                         batch_size=3, **SMALL, **opts)
     assert res.fun < float(ackley(sp.sample_init(np.random.default_rng(9), 10)).min())
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(5, 60), st.integers(1, 4), st.integers(1, 12), st.integers(0, 10_000))
+def test_fuzzed_budgeted_trees_partition_degenerate_data(n, k, budget, seed):
+    rng = np.random.default_rng(seed)
+    Z = np.round(rng.normal(size=(n, k)), 1)  # ties and duplicates
+    u = np.round(rng.normal(size=n), 1)
+    for policy in ("breadth", "diluted"):
+        tree = PartitionTree(Z, u, 4, SplitConfig(), entropy=seed, epoch=0, max_leaves=budget,
+                             split_policy=policy, dim=k)
+        leaves = tree.build_all()
+        assert 1 <= len(leaves) <= budget
+        assert np.array_equal(np.sort(np.concatenate([lf.indices for lf in leaves])),
+                              np.arange(n))
