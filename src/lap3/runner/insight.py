@@ -117,7 +117,7 @@ def _draw(rerun: Rerun, outdir: Path, title: str, max_points: int,
         else:
             written.append(plot_partition_2d(
                 opt, outdir / f"{slug}-partition.png", objective=_contours(rerun.record),
-                title=f"{title} (red: selected leaf, star: best)"))
+                title=f"{title}\n(red: selected leaf, star: best)"))
     Z = sample_latents(opt)  # after the partition picture: a rebuild replaces the tree
     if len(Z) < 5:
         note(f"insight: {col}: {len(Z)} samples, too few for a t-SNE")
@@ -125,7 +125,7 @@ def _draw(rerun: Rerun, outdir: Path, title: str, max_points: int,
     idx = subsample(len(Z), max_points)
     shown = f"{len(idx)} of {len(Z)}" if len(idx) < len(Z) else f"{len(Z)}"
     written.append(plot_latent_tsne(Z[idx], outdir / f"{slug}-tsne.png", times=idx.astype(float),
-                                    seed=0, title=f"{title}: t-SNE of {shown} sample latents"))
+                                    seed=0, title=f"{title}\nt-SNE of {shown} sample latents"))
 
 
 def write_insight(experiment: Experiment, store: ResultStore, outdir: str | Path, *,
