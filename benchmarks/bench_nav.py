@@ -87,6 +87,8 @@ def one(task: str, label: str, seed: int, budget: int = BUDGET) -> dict[str, Any
 
     method, opts, latent, rho = method_options(label, task)
     obj, info = nav_objective(task, seed, latent)
+    if method == "icem":
+        opts["horizon"] = info["horizon"]  # coloured noise along the plan's time axis
     basis = AR1Actions(obj.horizon, obj.action_dim, rho)  # identity for rho = 0
 
     def f(U: Any) -> Any:

@@ -95,7 +95,7 @@ def method_preset(method: str, task: str, preset: str = "paper") -> dict[str, An
         return dict(RECOMMENDED_LAP3) if preset == "recommended" else paper_lap3(task)
     if method == "lamcts":
         return lamcts_preset(task)
-    if method in ("cem", "cmaes"):
+    if method in ("cem", "cmaes", "icem", "mppi"):
         return {"sigma": SIGMA_INIT}
     return {}
 
