@@ -81,6 +81,8 @@ def one(task: str, label: str, seed: int, budget: int = BUDGET) -> dict[str, Any
 
     method, opts, latent, rho = method_options(label)
     obj = MiniGridObjective(task, seed, latent)
+    if method == "icem":
+        opts["horizon"] = obj.horizon  # coloured noise along the episode's time axis
     basis = AR1Actions(obj.horizon, obj.action_dim, rho)  # identity for rho = 0
 
     def f(U: Any) -> Any:

@@ -44,11 +44,11 @@ ABLATIONS: dict[str, dict[str, Any]] = {
 
 
 def method_preset(method: str) -> dict[str, Any]:
-    """Options of ``method`` on the MiniGrid tasks: LaP3 :data:`PAPER_LAP3`, CEM and CMA-ES
-    sigma :data:`SIGMA_INIT`, nothing for the others."""
+    """Options of ``method`` on the MiniGrid tasks: LaP3 :data:`PAPER_LAP3`, CEM, CMA-ES, iCEM
+    and MPPI sigma :data:`SIGMA_INIT`, nothing for the others."""
     if method == "lap3":
         return dict(PAPER_LAP3)
-    if method in ("cem", "cmaes"):
+    if method in ("cem", "cmaes", "icem", "mppi"):
         return {"sigma": SIGMA_INIT}
     return {}
 
