@@ -34,8 +34,8 @@ METHODS = ("lap3", "cem", "cmaes", "random")
 """Labels: a registered method with its MiniGrid preset (:func:`lap3.tasks.minigrid.method_preset`).
 LaP3 suffixes: ``-mean``, ``-nolatent``, ``-phih`` (tables 13, 17, 19), ``-frames`` (partition on the
 raw frames instead of the CNN), ``-norm`` (values normalised by their range, Cp 0.5), ``-cp<c>``
-(Cp); ``-s<sigma>`` sets CEM/CMA-ES's sigma; ``-ar`` (any method) searches AR(1)-correlated logit
-coordinates (rho = AR_RHO, :class:`lap3.action_noise.AR1Actions`)."""
+(Cp); ``-s<sigma>`` sets CEM/CMA-ES's sigma, ``-b<beta>`` iCEM's noise colour; ``-ar`` (any
+method) searches AR(1)-correlated logit coordinates (rho = AR_RHO, :class:`lap3.action_noise.AR1Actions`)."""
 BUDGET = 2000
 BATCH = 20  # candidates per ask: rollouts are simulated in batches
 
@@ -69,6 +69,8 @@ def method_options(label: str) -> tuple[str, dict[str, Any], str, float]:
             opts["cp"] = float(m[2:])
         elif m.startswith("s") and m[1:].replace(".", "").isdigit():
             opts["sigma"] = float(m[1:])
+        elif base == "icem" and m.startswith("b") and m[1:].replace(".", "").isdigit():
+            opts["noise_beta"] = float(m[1:])
         else:
             raise ValueError(f"label {label!r}: unknown modifier {m!r}")
     return base, opts, latent, rho
