@@ -39,7 +39,7 @@ def test_elites_are_retained_and_population_decays():
                          pop_decay=2.0, min_popsize=10, noise_beta=0.0)
     sizes = []
     for _ in range(4):
-        n = opt._popsize(opt._next_gen)
+        n = opt._generation_size(opt._next_gen)
         sizes.append(n)
         X = opt.ask(n)
         opt.tell(X, sphere(X))

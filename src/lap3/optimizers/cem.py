@@ -10,13 +10,13 @@ The appendix text keeps σ fixed and only moves the mean; ``fit_std=False`` give
 
 from __future__ import annotations
 
-from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from lap3.base import IntArray, Optimizer, register
+from lap3.base import IntArray, register
+from lap3.optimizers._population import PopulationOptimizer
 from lap3.space import FloatArray
 
 
@@ -61,13 +61,11 @@ class CEMConfig:
 
 
 @register
-class CEM(Optimizer):
+class CEM(PopulationOptimizer):
     """Cross-entropy method with a diagonal Gaussian (appendix G baseline).
 
-    Candidates are handed out from the current generation in any batch size; a fresh
-    generation is sampled when the previous one has been fully handed out. A generation updates
-    the distribution as soon as all of its members are told (generations may complete in any
-    order). Told points that were never asked are stored but do not enter the update.
+    Generations are handed out and told in any batch sizes (see
+    :class:`~lap3.optimizers._population.PopulationOptimizer`).
     """
 
     name = "cem"
@@ -75,65 +73,32 @@ class CEM(Optimizer):
     config: CEMConfig
 
     def _setup(self) -> None:
+        super()._setup()
         sigma = self.space.sigma0 if self.config.sigma is None else float(self.config.sigma)
         self.mean: FloatArray = self.space.x0.astype(float).copy()
         self.std: FloatArray = np.full(self.dim, sigma)
-        self.n_generations = 0  # generations used for an update
-        self._queue: deque[tuple[int, int]] = deque()
-        self._gens: dict[int, dict[str, Any]] = {}
-        self._ticket: dict[int, tuple[int, int]] = {}
-        self._next_gen = 0
 
-    @property
-    def batch_hint(self) -> int:
-        """One generation: ``popsize``."""
-        return self.config.popsize
+    def _sample(self, n: int) -> FloatArray:
+        return self.mean + self.std * self.rng.standard_normal((n, self.dim))
 
-    def _new_generation(self) -> None:
-        N = self.config.popsize
-        X = self.mean + self.std * self.rng.standard_normal((N, self.dim))
-        X = self.space.clip(X)
-        g = self._next_gen
-        self._next_gen += 1
-        self._gens[g] = {"X": X, "idx": np.full(N, -1, dtype=np.intp), "left": N}
-        self._queue.extend((g, j) for j in range(N))
+    def _elite_pool(self, gen: dict[str, Any]) -> IntArray:
+        """Store rows competing for the elites: the generation's members."""
+        rows: IntArray = gen["idx"]
+        return rows
 
-    def _ask(self, n: int, tickets: IntArray) -> FloatArray:
-        out = np.empty((n, self.dim))
-        for i, t in enumerate(tickets):
-            if not self._queue:
-                self._new_generation()
-            g, j = self._queue.popleft()
-            out[i] = self._gens[g]["X"][j]
-            self._ticket[int(t)] = (g, j)
-        return out
-
-    def _tell(self, X: FloatArray, values: FloatArray, features: FloatArray | None,
-              tickets: IntArray, indices: IntArray) -> None:
-        done: list[int] = []
-        for t, idx in zip(tickets, indices, strict=True):
-            gj = self._ticket.pop(int(t), None)
-            if gj is None:
-                continue  # not asked (ticket -1): stored only
-            g, j = gj
-            gen = self._gens[g]
-            gen["idx"][j] = idx
-            gen["left"] -= 1
-            if gen["left"] == 0:
-                done.append(g)
-        for g in done:
-            self._update(self._gens.pop(g))
+    def _kept_elites(self, elite_rows: IntArray) -> None:
+        """Called with the elites' store rows after an update (CEM keeps none)."""
 
     def _update(self, gen: dict[str, Any]) -> None:
-        idx: IntArray = gen["idx"]
+        rows = self._elite_pool(gen)
         # Rank-safe values of the whole store at update time, so NaN/inf told in an earlier
         # batch of this generation still rank worst against values told later.
-        vals = self.store.clean_values()[idx]
-        order = np.argsort(vals, kind="stable")[: self.config.n_elite]
-        elites = self.store.X[idx[order]]
+        vals = self.store.clean_values()[rows]
+        elite_rows = rows[np.argsort(vals, kind="stable")[: self.config.n_elite]]
+        elites = self.store.X[elite_rows]
         a = float(self.config.alpha)
         self.mean = a * self.mean + (1.0 - a) * elites.mean(axis=0)
         if self.config.fit_std:
             std = elites.std(axis=0) if len(elites) > 1 else self.std
             self.std = np.maximum(a * self.std + (1.0 - a) * std, self.config.min_std)
-        self.n_generations += 1
+        self._kept_elites(elite_rows)

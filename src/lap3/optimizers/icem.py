@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from lap3.base import register
+from lap3.base import IntArray, register
 from lap3.optimizers.cem import CEM, CEMConfig
 from lap3.space import FloatArray
 
@@ -115,32 +115,19 @@ class ICEM(CEM):
         self._shape = (steps, self.dim // steps)
         self._kept = np.zeros(0, dtype=np.intp)  # store rows of the retained elites
 
-    def _popsize(self, generation: int) -> int:
+    def _generation_size(self, generation: int) -> int:
         c = self.config
         if c.pop_decay == 1.0:
             return c.popsize
         return max(min(c.min_popsize, c.popsize), round(c.popsize * c.pop_decay ** -generation))
 
-    def _new_generation(self) -> None:
-        N = self._popsize(self._next_gen)
-        eps = colored_noise(self.rng, self.config.noise_beta, N, *self._shape).reshape(N, self.dim)
-        X = self.space.clip(self.mean + self.std * eps)
-        g = self._next_gen
-        self._next_gen += 1
-        self._gens[g] = {"X": X, "idx": np.full(N, -1, dtype=np.intp), "left": N}
-        self._queue.extend((g, j) for j in range(N))
+    def _sample(self, n: int) -> FloatArray:
+        eps = colored_noise(self.rng, self.config.noise_beta, n, *self._shape)
+        return self.mean + self.std * eps.reshape(n, self.dim)
 
-    def _update(self, gen: dict[str, Any]) -> None:
-        c = self.config
-        rows = np.concatenate([gen["idx"], self._kept])
-        vals = self.store.clean_values()[rows]
-        order = np.argsort(vals, kind="stable")[: c.n_elite]
-        elite_rows = rows[order]
-        elites = self.store.X[elite_rows]
-        a = float(c.alpha)
-        self.mean = a * self.mean + (1.0 - a) * elites.mean(axis=0)
-        if c.fit_std:
-            std = elites.std(axis=0) if len(elites) > 1 else self.std
-            self.std = np.maximum(a * self.std + (1.0 - a) * std, c.min_std)
-        self._kept = elite_rows[: int(np.ceil(c.keep_elites * len(elite_rows)))]
-        self.n_generations += 1
+    def _elite_pool(self, gen: dict[str, Any]) -> IntArray:
+        """The generation's members and the elites retained from the previous update."""
+        return np.concatenate([gen["idx"], self._kept])
+
+    def _kept_elites(self, elite_rows: IntArray) -> None:
+        self._kept = elite_rows[: int(np.ceil(self.config.keep_elites * len(elite_rows)))]

@@ -21,13 +21,13 @@ Planners maximise returns by telling ``-return``, so the costs above are ``-retu
 
 from __future__ import annotations
 
-from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from lap3.base import IntArray, Optimizer, register
+from lap3.base import IntArray, register
+from lap3.optimizers._population import PopulationOptimizer
 from lap3.space import FloatArray
 
 
@@ -116,7 +116,7 @@ def mppi_weights(costs: FloatArray, temperature: float, normalize: bool = True,
 
 
 @register
-class MPPI(Optimizer):
+class MPPI(PopulationOptimizer):
     """MPPI: fixed-noise Gaussian sampling around a mean moved by path-integral weights.
 
     A "modern peer" baseline for trajectory optimisation. Candidates are handed out from the
@@ -131,57 +131,17 @@ class MPPI(Optimizer):
     config: MPPIConfig
 
     def _setup(self) -> None:
+        super()._setup()
         sigma = self.space.sigma0 if self.config.sigma is None else float(self.config.sigma)
         self.mean: FloatArray = self.space.x0.astype(float).copy()
         self.std: FloatArray = np.full(self.dim, sigma)
         self.weights: FloatArray | None = None  # weights of the last update, for diagnostics
-        self.n_generations = 0  # generations used for an update
-        self._queue: deque[tuple[int, int]] = deque()
-        self._gens: dict[int, dict[str, Any]] = {}
-        self._ticket: dict[int, tuple[int, int]] = {}
-        self._next_gen = 0
 
-    @property
-    def batch_hint(self) -> int:
-        """One generation: ``popsize``."""
-        return self.config.popsize
-
-    def _new_generation(self) -> None:
-        N = self.config.popsize
-        eps = self.rng.standard_normal((N, self.dim))
+    def _sample(self, n: int) -> FloatArray:
+        eps = self.rng.standard_normal((n, self.dim))
         if self.config.include_mean:
             eps[0] = 0.0  # the noise-free sample: the mean itself
-        X = self.space.clip(self.mean + self.std * eps)
-        g = self._next_gen
-        self._next_gen += 1
-        self._gens[g] = {"X": X, "idx": np.full(N, -1, dtype=np.intp), "left": N}
-        self._queue.extend((g, j) for j in range(N))
-
-    def _ask(self, n: int, tickets: IntArray) -> FloatArray:
-        out = np.empty((n, self.dim))
-        for i, t in enumerate(tickets):
-            if not self._queue:
-                self._new_generation()
-            g, j = self._queue.popleft()
-            out[i] = self._gens[g]["X"][j]
-            self._ticket[int(t)] = (g, j)
-        return out
-
-    def _tell(self, X: FloatArray, values: FloatArray, features: FloatArray | None,
-              tickets: IntArray, indices: IntArray) -> None:
-        done: list[int] = []
-        for t, idx in zip(tickets, indices, strict=True):
-            gj = self._ticket.pop(int(t), None)
-            if gj is None:
-                continue  # not asked (ticket -1): stored only
-            g, j = gj
-            gen = self._gens[g]
-            gen["idx"][j] = idx
-            gen["left"] -= 1
-            if gen["left"] == 0:
-                done.append(g)
-        for g in done:
-            self._update(self._gens.pop(g))
+        return self.mean + self.std * eps
 
     def _update(self, gen: dict[str, Any]) -> None:
         idx: IntArray = gen["idx"]
@@ -196,4 +156,3 @@ class MPPI(Optimizer):
             self.mean = a * self.mean + (1.0 - a) * (w @ self.store.X[idx])
             self.weights = w
         # else: no usable cost in this generation, the mean stays where it is
-        self.n_generations += 1
