@@ -17,6 +17,26 @@ def ackley(X: np.ndarray) -> np.ndarray:
             + 20 + np.e)
 
 
+def assert_resumes_exactly(method: str, space, f, steps: int, q: int = 3, seed: int = 0,
+                           **options) -> None:
+    """A run of ``steps`` asks of ``q`` equals one stopped halfway and resumed from its
+    ``state_dict`` in a fresh optimiser (made with another seed, which the state overrides)."""
+    from lap3.base import make_optimizer
+
+    ref = make_optimizer(method, space, seed=seed, **options)
+    half = make_optimizer(method, space, seed=seed, **options)
+    for opt, n in ((ref, steps), (half, steps // 2)):
+        for _ in range(n):
+            X = opt.ask(q)
+            opt.tell(X, f(X))
+    resumed = make_optimizer(method, space, seed=seed + 1, **options)
+    resumed.load_state_dict(half.state_dict())
+    for _ in range(steps - steps // 2):
+        X = resumed.ask(q)
+        resumed.tell(X, f(X))
+    assert np.array_equal(resumed.store.X, ref.store.X)
+
+
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(12345)

@@ -12,7 +12,7 @@ from lap3.base import make_optimizer
 from lap3.diagnostics import c_k_estimate
 from lap3.partition import PartitionTree, SplitConfig, select_leaf
 
-from .conftest import ackley
+from .conftest import ackley, assert_resumes_exactly
 
 SMALL = {"n_init": 10, "repartition_every": 10, "leaf_size": 8}
 
@@ -108,18 +108,7 @@ def test_ucb_batch_spreads_over_leaves_and_clears_pending():
                                   {"max_leaves": 3}])
 def test_options_reproducible_resumable_and_improve(opts):
     sp = Space.box(-5, 10, dim=3)
-    ref = make_optimizer("lap3", sp, seed=9, **SMALL, **opts)
-    half = make_optimizer("lap3", sp, seed=9, **SMALL, **opts)
-    for opt, steps in ((ref, 30), (half, 15)):
-        for _ in range(steps):
-            X = opt.ask(3)
-            opt.tell(X, ackley(X))
-    resumed = make_optimizer("lap3", sp, seed=0, **SMALL, **opts)
-    resumed.load_state_dict(half.state_dict())
-    for _ in range(15):
-        X = resumed.ask(3)
-        resumed.tell(X, ackley(X))
-    assert np.array_equal(resumed.store.X, ref.store.X)
+    assert_resumes_exactly("lap3", sp, ackley, steps=30, seed=9, **SMALL, **opts)
     res = lap3.minimize(ackley, (-5, 10), 90, method="lap3", dim=3, seed=9, vectorized=True,
                         batch_size=3, **SMALL, **opts)
     assert res.fun < float(ackley(sp.sample_init(np.random.default_rng(9), 10)).min())

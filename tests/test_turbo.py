@@ -10,7 +10,7 @@ from lap3.base import make_optimizer
 from lap3.samplers import LeafContext
 from lap3.turbo import TuRBOSampler
 
-from .conftest import ackley, sphere
+from .conftest import ackley, assert_resumes_exactly, sphere
 
 SMALL = {"n_init": 10, "repartition_every": 10, "leaf_size": 8, "sampler": "turbo"}
 
@@ -29,19 +29,7 @@ def test_turbo_stays_in_box_and_beats_random_search_with_twice_the_budget():
 
 
 def test_turbo_reproducible_and_resumes_exactly():
-    sp = Space.box(-5, 10, dim=3)
-    ref = make_optimizer("lap3", sp, seed=5, **SMALL)
-    half = make_optimizer("lap3", sp, seed=5, **SMALL)
-    for opt, steps in ((ref, 16), (half, 8)):
-        for _ in range(steps):
-            X = opt.ask(3)
-            opt.tell(X, ackley(X))
-    resumed = make_optimizer("lap3", sp, seed=1, **SMALL)
-    resumed.load_state_dict(half.state_dict())
-    for _ in range(8):
-        X = resumed.ask(3)
-        resumed.tell(X, ackley(X))
-    assert np.array_equal(resumed.store.X, ref.store.X)
+    assert_resumes_exactly("lap3", Space.box(-5, 10, dim=3), ackley, steps=16, seed=5, **SMALL)
 
 
 def _ctx(X, values):
