@@ -35,7 +35,8 @@ METHODS = ("lap3", "cem", "cmaes", "random")
 LaP3 suffixes: ``-mean``, ``-nolatent``, ``-phih`` (tables 13, 17, 19), ``-frames`` (partition on the
 raw frames instead of the CNN), ``-norm`` (values normalised by their range, Cp 0.5), ``-cp<c>``
 (Cp); ``-s<sigma>`` sets CEM/CMA-ES's sigma, ``-b<beta>`` iCEM's noise colour; ``-ar`` (any
-method) searches AR(1)-correlated logit coordinates (rho = AR_RHO, :class:`lap3.action_noise.AR1Actions`)."""
+method) searches AR(1)-correlated logit coordinates (rho = AR_RHO,
+:class:`lap3.planning.action_noise.AR1Actions`)."""
 BUDGET = 2000
 BATCH = 20  # candidates per ask: rollouts are simulated in batches
 
@@ -78,7 +79,7 @@ def method_options(label: str) -> tuple[str, dict[str, Any], str, float]:
 
 def one(task: str, label: str, seed: int, budget: int = BUDGET) -> dict[str, Any]:
     import lap3
-    from lap3.action_noise import AR1Actions
+    from lap3.planning.action_noise import AR1Actions
     from lap3.tasks.minigrid import MiniGridObjective
 
     method, opts, latent, rho = method_options(label)

@@ -45,8 +45,8 @@ def speed() -> None:
 
     import lap3
     import lap3.optimizers.lap3 as lap3_mod
-    from lap3.base import make_optimizer
     from lap3.envs import minigrid_tasks as mt
+    from lap3.registry import make_optimizer
     from lap3.tasks.minigrid import MiniGridObjective, method_preset
 
     spec = mt.TASKS[TASK]

@@ -35,7 +35,7 @@ TASKS = ("MazeS3", "FourRooms", "SelectObj")
 METHODS = ("lap3", "lap3-paper", "cem", "cmaes", "random", "lamcts", "voot", "randdoot")
 """Labels: a registered method with its navigation preset; ``lap3`` is the recommended preset,
 ``lap3-paper`` the authors'. Suffixes: ``-ar`` searches AR(1)-correlated action coordinates
-(rho = AR_RHO, :class:`lap3.action_noise.AR1Actions`), ``-s<sigma>`` sets CEM/CMA-ES's sigma,
+(rho = AR_RHO, :class:`lap3.planning.action_noise.AR1Actions`), ``-s<sigma>`` sets CEM/CMA-ES's sigma,
 ``-pos`` partitions on the agent's positions instead of the CNN; ``-mean``, ``-nolatent``,
 ``-notree``, ``-noucb`` are LaP3's ablations of table 7, ``-cp<c>`` sets Cp (table 11),
 ``-L<n>`` caps the tree at n leaves and ``-dil`` splits the most diluted leaf first (appendix
@@ -82,7 +82,7 @@ def method_options(label: str, task: str) -> tuple[str, dict[str, Any], str, flo
 def one(task: str, label: str, seed: int, budget: int = BUDGET) -> dict[str, Any]:
     import lap3
     import lap3.optimizers  # noqa: F401
-    from lap3.action_noise import AR1Actions
+    from lap3.planning.action_noise import AR1Actions
     from lap3.tasks.nav import nav_objective
 
     method, opts, latent, rho = method_options(label, task)
@@ -128,7 +128,7 @@ def speed() -> None:
     """One LaP3 MazeS3 trial with its time split by part, and a CMA-ES trial, same rollouts."""
     import lap3
     import lap3.optimizers.lap3 as lap3_mod
-    from lap3.base import make_optimizer
+    from lap3.registry import make_optimizer
     from lap3.tasks.nav import method_preset, nav_objective
 
     parts: dict[str, float] = {}

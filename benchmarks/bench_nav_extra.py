@@ -4,11 +4,11 @@
     python benchmarks/bench_nav_extra.py --methods lamcts-param-state,lamcts-param-cnn --seeds 8
     python benchmarks/bench_nav_extra.py --methods ppo --seeds 4          # needs lap3[rl]
 
-* ``ilqr``: :func:`lap3.ilqr.ilqr_plan`, run to convergence (its rollout count is recorded);
+* ``ilqr``: :func:`lap3.planning.ilqr.ilqr_plan`, run to convergence (its rollout count is recorded);
 * ``lamcts-param-state`` / ``lamcts-param-cnn``: LaMCTS over a linear policy's weights on state
   or random-CNN features (:class:`lap3.tasks.nav_policy.NavPolicyObjective`, appendix F.4),
   2000 rollouts;
-* ``ppo``: stable-baselines3 PPO on 2000 episodes of the one layout (:func:`lap3.baselines_rl.ppo_plan`),
+* ``ppo``: stable-baselines3 PPO on 2000 episodes of the one layout (:func:`lap3.planning.ppo.ppo_plan`),
   the deterministic policy's rollout counted.
 
 Trial i is environment seed i; every finished trial is appended to the JSON-lines file at once.
@@ -38,7 +38,7 @@ def one(task: str, method: str, seed: int) -> dict[str, Any]:
     t0 = time.perf_counter()
     extra: dict[str, Any] = {}
     if method == "ilqr":
-        from lap3.ilqr import ilqr_plan
+        from lap3.planning.ilqr import ilqr_plan
 
         _, info = ilqr_plan(task, seed)
         out = {"success": float(info["success"]), "return": float(info["return"])}
@@ -58,7 +58,7 @@ def one(task: str, method: str, seed: int) -> dict[str, Any]:
         import torch
 
         torch.set_num_threads(1)
-        from lap3.baselines_rl import ppo_plan
+        from lap3.planning.ppo import ppo_plan
 
         _, info = ppo_plan(task, seed, episodes=BUDGET)
         out = {"success": float(info["success"]), "return": float(info["return"])}

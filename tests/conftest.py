@@ -21,7 +21,7 @@ def assert_resumes_exactly(method: str, space, f, steps: int, q: int = 3, seed: 
                            **options) -> None:
     """A run of ``steps`` asks of ``q`` equals one stopped halfway and resumed from its
     ``state_dict`` in a fresh optimiser (made with another seed, which the state overrides)."""
-    from lap3.base import make_optimizer
+    from lap3.registry import make_optimizer
 
     ref = make_optimizer(method, space, seed=seed, **options)
     half = make_optimizer(method, space, seed=seed, **options)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from lap3 import Planner
-from lap3.action_noise import AR1Actions
+from lap3.planning.action_noise import AR1Actions
 
 
 def test_ar1_matches_recursion_and_inverts() -> None:

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 import lap3
-from lap3.base import available_methods
 from lap3.minimize import ObjectiveError
+from lap3.registry import available_methods
 
 
 def _jittery(x):

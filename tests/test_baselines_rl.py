@@ -10,10 +10,10 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from lap3 import baselines_rl  # noqa: E402
-from lap3.baselines_rl import NavBatch, make_vec_env, policy_plan, ppo_plan  # noqa: E402
 from lap3.envs.nav.layouts import NavLayout, make_layout  # noqa: E402
 from lap3.envs.nav.sim import NavSim  # noqa: E402
+from lap3.planning import ppo as baselines_rl  # noqa: E402
+from lap3.planning.ppo import NavBatch, make_vec_env, policy_plan, ppo_plan  # noqa: E402
 
 
 def _open_room(early_end: bool = True) -> NavLayout:

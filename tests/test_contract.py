@@ -11,7 +11,7 @@ from hypothesis.extra import numpy as hnp
 
 import lap3
 from lap3 import Optimizer, Space
-from lap3.base import available_methods, make_optimizer
+from lap3.registry import available_methods, make_optimizer
 
 from .conftest import ackley, sphere
 

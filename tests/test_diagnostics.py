@@ -174,7 +174,7 @@ def test_region_diagnostics_on_lap3_run() -> None:
         if lf["n"] >= 3:
             assert lf["c_k"] == pytest.approx(c_k_estimate(v, 0.5, dim=dim))
     # the global best sample lies in some leaf
-    assert min(lf["best_value"] for lf in leaves) == pytest.approx(values[opt._tree_rows].min())
+    assert min(lf["best_value"] for lf in leaves) == pytest.approx(values[opt.partition.rows].min())
 
 
 def test_region_diagnostics_requires_tree() -> None:
@@ -234,4 +234,4 @@ def test_optimizer_exposes_diagnostics():
     opt.ask(1)
     leaves = opt.diagnostics()
     assert leaves and all({"path", "L_k", "c_k"} <= set(d) for d in leaves)
-    assert sum(d["n"] for d in leaves) == len(opt._tree_rows)
+    assert sum(d["n"] for d in leaves) == len(opt.partition.rows)

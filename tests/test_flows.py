@@ -10,8 +10,9 @@ import pytest
 
 import lap3
 from lap3 import Optimizer, Space
-from lap3.base import make_optimizer
-from lap3.flows import FlowSampler, RealNVP
+from lap3.latents.realnvp import RealNVP
+from lap3.registry import make_optimizer
+from lap3.samplers import FlowSampler
 from lap3.tasks.synthetic import rosenbrock
 
 from .conftest import ackley, sphere

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import lap3
-from lap3.base import available_methods
+from lap3.registry import available_methods
 
 from .conftest import ackley
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from lap3.envs.nav.sim import NavSim
-from lap3.ilqr import ILQRConfig, NavILQRCost, fd_grad_hess, fd_jacobian, ilqr, ilqr_plan
+from lap3.planning.ilqr import ILQRConfig, NavILQRCost, fd_grad_hess, fd_jacobian, ilqr, ilqr_plan
 
 # -- a linear-quadratic problem: 2-D double integrator tracking a target ---------------------
 DT, H = 0.1, 25

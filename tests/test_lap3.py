@@ -7,7 +7,7 @@ import pytest
 
 import lap3
 from lap3 import Space
-from lap3.base import make_optimizer
+from lap3.registry import make_optimizer
 
 from .conftest import ackley, sphere
 

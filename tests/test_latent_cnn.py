@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import lap3.latent_cnn as lc
+import lap3.latents.nav_cnn as lc
 from lap3.envs.nav.layouts import NavLayout
 from lap3.envs.nav.render import background, pose_features, rollout_frames
-from lap3.latent import available_latents, make_latent
+from lap3.latents import available_latents, make_latent
 
 
 def maze_like_layout() -> NavLayout:
@@ -186,7 +186,7 @@ def test_bad_frames_raise() -> None:
 def test_nav_authors_latent_wired_through_objective() -> None:
     """latent "cnn-authors": pose features from the objective, the re-rendering latent by name."""
     import lap3
-    from lap3.latent import is_latent_name
+    from lap3.latents import is_latent_name
     from lap3.tasks.nav import nav_objective
 
     obj, info = nav_objective("MazeS3", 3, "cnn-authors")

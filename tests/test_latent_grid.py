@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from lap3.latent_grid import GridCNN, avg_pool_axis, grid_cnn_output_shape
+from lap3.latents.grid_cnn import GridCNN, avg_pool_axis, grid_cnn_output_shape
 
 pytest.importorskip("minigrid")
 

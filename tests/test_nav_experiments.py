@@ -12,7 +12,7 @@ import pytest
 
 pytest.importorskip("lap3.envs.nav.sim")
 pytest.importorskip("lap3.envs.nav.render")
-pytest.importorskip("lap3.latent_cnn")
+pytest.importorskip("lap3.latents.nav_cnn")
 
 from lap3.cli import main  # noqa: E402
 from lap3.runner import ResultStore, format_table, get_experiment, run_experiment  # noqa: E402

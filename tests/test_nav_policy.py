@@ -10,7 +10,7 @@ import pytest
 import lap3
 from lap3.envs.nav.render import background, render_frames
 from lap3.envs.nav.sim import NavSim
-from lap3.latent_cnn import CNNFeaturizer, cnn_output_shape
+from lap3.latents.nav_cnn import CNNFeaturizer, cnn_output_shape
 from lap3.tasks.nav import lamcts_preset
 from lap3.tasks.nav_policy import POLICY_SIGMA, NavPolicyObjective, nav_policy_objective, nav_transition
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from lap3 import ObjectiveError, available_methods
-from lap3.planner import Planner
+from lap3.planning.planner import Planner
 
 TARGET = np.array([0.8, -0.5])
 H, A = 12, 2

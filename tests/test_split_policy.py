@@ -8,9 +8,9 @@ from hypothesis import strategies as st
 
 import lap3
 from lap3 import Space
-from lap3.base import make_optimizer
 from lap3.diagnostics import c_k_estimate
 from lap3.partition import PartitionTree, SplitConfig, select_leaf
+from lap3.registry import make_optimizer
 
 from .conftest import ackley, assert_resumes_exactly
 

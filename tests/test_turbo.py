@@ -1,4 +1,4 @@
-"""TuRBO inner solver (lap3.turbo): contract, reproducibility, trust-region schedule, region
+"""TuRBO inner solver (lap3.samplers.turbo): contract, reproducibility, trust-region schedule, region
 restriction, unbounded spaces."""
 
 import numpy as np
@@ -6,9 +6,9 @@ import pytest
 
 import lap3
 from lap3 import Space
-from lap3.base import make_optimizer
+from lap3.registry import make_optimizer
 from lap3.samplers import LeafContext
-from lap3.turbo import TuRBOSampler
+from lap3.samplers.turbo import TuRBOSampler
 
 from .conftest import ackley, assert_resumes_exactly, sphere
 

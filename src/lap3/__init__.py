@@ -3,10 +3,11 @@
 Optimisers minimise (see :mod:`lap3.base`); :func:`maximize` and the planners speak rewards.
 """
 
-from lap3.base import Optimizer, available_methods, make_optimizer
+from lap3.base import Optimizer
 from lap3.checkpoint import load_checkpoint, save_checkpoint
 from lap3.minimize import History, ObjectiveError, maximize, minimize
-from lap3.planner import Planner
+from lap3.planning.planner import Planner
+from lap3.registry import available_methods, make_optimizer
 from lap3.space import Space
 
 __version__ = "0.1.0"

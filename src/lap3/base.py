@@ -1,4 +1,4 @@
-"""The ask/tell protocol shared by every optimiser, the registry, and exact checkpoints.
+"""The ask/tell protocol shared by every optimiser, and exact checkpoints.
 
 Sign convention (stated once for the whole package): **optimisers minimise** the values they are
 told. Planning code that maximises rewards negates them at the planning edge
@@ -22,6 +22,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from lap3.registry import get_optimizer_class
 from lap3.space import FloatArray, Space, check_points
 from lap3.store import SampleStore
 
@@ -293,38 +294,3 @@ def config_from_dict(klass: type[Optimizer], d: dict[str, Any]) -> Any:
             val = d[f.name]
             out[f.name] = tuple(val) if isinstance(val, list) else val
     return klass.Config(**out)
-
-
-# -- registry --------------------------------------------------------------------------------
-_REGISTRY: dict[str, type[Optimizer]] = {}
-
-
-def register(klass: type[Optimizer]) -> type[Optimizer]:
-    """Class decorator: make an optimiser available by its ``name``."""
-    if not klass.name or klass.name != klass.name.lower().replace("_", "-"):
-        raise ValueError(f"register: optimiser name {klass.name!r} must be lower-case, '-' not '_'")
-    _REGISTRY[klass.name] = klass
-    return klass
-
-
-def get_optimizer_class(method: str) -> type[Optimizer]:
-    """The class registered under ``method``, with a clear error for unknown names."""
-    import lap3.optimizers  # noqa: F401  (registers the built-in optimisers)
-
-    key = method.lower().replace("_", "-")
-    if key not in _REGISTRY:
-        choices = ", ".join(available_methods())
-        raise ValueError(f"method: unknown optimiser {method!r}; choose from {choices}")
-    return _REGISTRY[key]
-
-
-def available_methods() -> list[str]:
-    """Names of all registered optimisers."""
-    import lap3.optimizers  # noqa: F401
-
-    return sorted(_REGISTRY)
-
-
-def make_optimizer(method: str, space: Space, seed: int | None = None, **options: Any) -> Optimizer:
-    """Create a registered optimiser by name, e.g. ``make_optimizer("lap3", space, seed=0)``."""
-    return get_optimizer_class(method)(space, seed=seed, **options)

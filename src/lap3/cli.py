@@ -20,8 +20,8 @@ from typing import Any, NoReturn
 import numpy as np
 
 import lap3
-from lap3.base import available_methods, make_optimizer
 from lap3.minimize import ObjectiveError, minimize
+from lap3.registry import available_methods, make_optimizer
 from lap3.runner.execute import run_experiment
 from lap3.runner.experiments import (
     available_experiments,
@@ -255,7 +255,7 @@ def cmd_minimize(args: argparse.Namespace) -> int:
 def cmd_plan(args: argparse.Namespace) -> int:
     """``lap3 plan``."""
     from lap3.envs.minigrid_tasks import TASKS as MINIGRID_TASKS
-    from lap3.planner import Planner
+    from lap3.planning.planner import Planner
     from lap3.tasks.nav import method_preset, nav_objective, planner_options
 
     latent = args.latent or ("cnn" if args.method == "lap3" else "none")

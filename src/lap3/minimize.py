@@ -17,7 +17,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.optimize import OptimizeResult
 
-from lap3.base import Optimizer, make_optimizer
+from lap3.base import Optimizer
+from lap3.registry import make_optimizer
 from lap3.space import FloatArray, Space, as_space
 
 Callback = Callable[[OptimizeResult], bool | None]

@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from lap3.partition.view import Partitioned
 from lap3.space import FloatArray
 
 
@@ -61,9 +62,10 @@ def plot_partition_2d(opt: Any, path: str | Path, objective: Any = None, resolut
     """
     if getattr(opt, "dim", None) != 2:
         raise ValueError(f"opt: plot_partition_2d needs a 2-D problem, got dim {getattr(opt, 'dim', None)}")
-    tree, lm = getattr(opt, "tree", None), getattr(opt, "latent_map", None)
-    if tree is None or lm is None:
+    view = opt.partition if isinstance(opt, Partitioned) else None
+    if view is None:
         raise ValueError("opt: no partition yet (tell at least n_init samples and ask once)")
+    tree, lm = view.tree, view.latent_map
     if lm.uses_features:
         raise ValueError("opt: the partition latent uses rollout features; it cannot be drawn over x")
     X = opt.store.X
@@ -89,7 +91,7 @@ def plot_partition_2d(opt: Any, path: str | Path, objective: Any = None, resolut
         ax.contour(gx, gy, F, levels=12, colors="k", linewidths=0.5, alpha=0.5)
     sc = ax.scatter(X[:, 0], X[:, 1], c=np.arange(len(X)), cmap="viridis", s=8, zorder=3)
     fig.colorbar(sc, ax=ax, label="sample index (time)")
-    last = getattr(opt, "last_path", [])
+    last = view.last_path
     if last:
         sel = tree.contains(last[-1], Zg).reshape(resolution, resolution).astype(float)
         ax.contour(gx, gy, sel, levels=[0.5], colors="red", linewidths=2)

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from lap3.base import IntArray, register
+from lap3.base import IntArray
 from lap3.optimizers._population import PopulationOptimizer
 from lap3.space import FloatArray
 
@@ -60,7 +60,6 @@ class CEMConfig:
         return max(1, min(self.popsize, round(self.elite_frac * self.popsize)))
 
 
-@register
 class CEM(PopulationOptimizer):
     """Cross-entropy method with a diagonal Gaussian (appendix G baseline).
 

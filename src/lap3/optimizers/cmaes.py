@@ -1,4 +1,4 @@
-"""CMA-ES baseline (appendix G), on pycma through :class:`lap3._cma.CMAStream`.
+"""CMA-ES baseline (appendix G), on pycma through :class:`lap3.samplers.cmaes.CMAStream`.
 
 The first run starts at the space's ``x0`` with step size ``sigma`` (appendix G tunes it in
 {1, 2, 4, 8}, as for CEM). With ``restarts=True``, a run that pycma reports as stopped is replaced
@@ -12,8 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lap3._cma import CMAStream
-from lap3.base import IntArray, Optimizer, register
+from lap3.base import IntArray, Optimizer
+from lap3.samplers.cmaes import CMAStream
 from lap3.space import FloatArray
 
 MAX_DOUBLINGS = 10
@@ -48,7 +48,6 @@ class CMAESConfig:
             raise ValueError(f"restarts: expected a bool, got {self.restarts!r}")
 
 
-@register
 class CMAES(Optimizer):
     """CMA-ES (pycma) with optional IPOP restarts; candidates in any batch size.
 

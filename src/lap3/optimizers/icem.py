@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from lap3.base import IntArray, register
+from lap3.base import IntArray
 from lap3.optimizers.cem import CEM, CEMConfig
 from lap3.space import FloatArray
 
@@ -94,7 +94,6 @@ class ICEMConfig(CEMConfig):
             raise ValueError(f"min_popsize: expected an integer >= 2, got {self.min_popsize!r}")
 
 
-@register
 class ICEM(CEM):
     """iCEM: CEM with coloured noise, elite retention and momentum (see the module docstring).
 

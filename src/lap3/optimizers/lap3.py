@@ -4,7 +4,7 @@ The loop of SPEC section 1:
 
 1. ``n_init`` initial samples (Latin hypercube in a box, N(x0, sigma0^2 I) otherwise).
 2. Every ``repartition_every`` evaluations the tree is rebuilt from all samples (Algorithm 2,
-   :mod:`lap3.partition.tree`) on the latent s(x) (:mod:`lap3.latent`).
+   :mod:`lap3.partition.tree`) on the latent s(x) (:mod:`lap3.latents`).
 3. Each ask walks the tree by UCB on the node's max (LaP3) or mean (LaMCTS)
    (:mod:`lap3.partition.ucb`).
 4. The inner sampler proposes the batch inside the selected leaf (:mod:`lap3.samplers`).
@@ -12,7 +12,7 @@ The loop of SPEC section 1:
 
 With ``sampling_latent="realnvp"`` (the "-latent Phi_h" ablation, appendix F.7, table 19) the
 inner sampler works in the latent of a RealNVP flow refitted at every rebuild
-(:mod:`lap3.flows`).
+(:mod:`lap3.latents.realnvp`).
 
 Utility = -value: the tree speaks "higher is better" like the paper, the optimiser minimises
 like every optimiser in the package.
@@ -25,15 +25,15 @@ from typing import Any
 
 import numpy as np
 
-from lap3.base import IntArray, Optimizer, register
-from lap3.flows import FlowSampler, RealNVP
-from lap3.latent import LatentMap, available_latents, is_latent_name, make_latent
+from lap3.base import IntArray, Optimizer
+from lap3.latents import LatentMap, available_latents, is_latent_name, make_latent
+from lap3.latents.realnvp import RealNVP
 from lap3.partition.split import SplitConfig
 from lap3.partition.tree import SPLIT_POLICIES, Node, PartitionTree
 from lap3.partition.ucb import select_leaf
-from lap3.samplers import CMAESSampler, InnerSampler, LeafContext, UniformSampler
+from lap3.partition.view import PartitionView
+from lap3.samplers import CMAESSampler, FlowSampler, InnerSampler, LeafContext, TuRBOSampler, UniformSampler
 from lap3.space import FloatArray
-from lap3.turbo import TuRBOSampler
 
 # Child-stream keys (see Optimizer.child_rng).
 _RNG_SELECT, _RNG_SAMPLER, _RNG_INIT, _RNG_FLOW = 11, 12, 13, 14  # distinct from the baselines
@@ -57,7 +57,7 @@ class LaP3Config:
         descend: Walk the tree (True) or pick the best-UCB leaf directly ("-notree").
         latent: Partition latent: ``"auto"`` (features if the objective returns them, else x),
             ``"x"`` ("-nolatent"), ``"features"``, ``"pca"``, ``"pca-features"`` or a name
-            registered with :func:`lap3.latent.register_latent`.
+            registered with :func:`lap3.latents.register_latent`.
         latent_dim: Components for PCA latents.
         cluster_on_value: 2-means on [s(x), value] (True) or s(x) alone.
         standardize: Standardise clustering inputs (see :mod:`lap3.partition.split`).
@@ -65,7 +65,7 @@ class LaP3Config:
         svm_c: First SVM C (retried x10 up to 1e10).
         svm_max_samples: Cap on SVM training samples per node.
         sampler: ``"cmaes"``, ``"uniform"`` or ``"turbo"`` (TuRBO-1 trust regions with a GP,
-            the original LaMCTS's inner solver, appendix table 21; :mod:`lap3.turbo`).
+            the original LaMCTS's inner solver, appendix table 21; :mod:`lap3.samplers.turbo`).
         turbo_batch: Candidates per TuRBO Thompson-sampling batch.
         persist: Keep CMA-ES runs alive across selections and rebuilds (lap3) or restart
             each selection (authors).
@@ -187,7 +187,6 @@ class LaP3Config:
             raise ValueError("restrict_to_region: needs persist=False with the cmaes sampler")
 
 
-@register
 class LaP3(Optimizer):
     """LaP3: MCTS over a learned latent partition, CMA-ES inside the selected region.
 
@@ -196,7 +195,7 @@ class LaP3(Optimizer):
 
     ``sampling_latent="realnvp"`` separates the sampling latent from the partition latent
     (appendix F.7, table 19, "LaP3 -latent Phi_h"): a RealNVP flow z = h(x)
-    (:class:`lap3.flows.RealNVP`) is trained ``flow_steps`` more Adam steps on the samples at
+    (:class:`lap3.latents.realnvp.RealNVP`) is trained ``flow_steps`` more Adam steps on the samples at
     every rebuild, the inner sampler proposes in z and candidates are mapped back by
     x = h^{-1}(z) (then clipped to a box). CMA-ES runs restart at each refit.
     """
@@ -284,6 +283,15 @@ class LaP3(Optimizer):
             self.flow_sampler.refit(st.X)
         self.sampler.on_rebuild()
         return self.tree
+
+    @property
+    def partition(self) -> PartitionView | None:
+        """Read-only view of the current partition (None before the first rebuild)."""
+        if self.tree is None or self.latent_map is None:
+            return None
+        rows = self._tree_rows.view()
+        rows.flags.writeable = False
+        return PartitionView(self.tree, self.latent_map, rows, tuple(self.last_path), self._epoch)
 
     def diagnostics(self, **kwargs: Any) -> list[dict[str, Any]]:
         """Per-region regret diagnostics of the current tree (appendix B, F.1, F.2): L_k, c_k,
@@ -406,7 +414,6 @@ class LaMCTSConfig(LaP3Config):
     repartition_every: int = 20
 
 
-@register
 class LaMCTS(LaP3):
     """LaMCTS baseline (see :class:`LaMCTSConfig`)."""
 

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from lap3.base import IntArray, register
+from lap3.base import IntArray
 from lap3.optimizers._population import PopulationOptimizer
 from lap3.space import FloatArray
 
@@ -115,7 +115,6 @@ def mppi_weights(costs: FloatArray, temperature: float, normalize: bool = True,
     return w
 
 
-@register
 class MPPI(PopulationOptimizer):
     """MPPI: fixed-noise Gaussian sampling around a mean moved by path-integral weights.
 

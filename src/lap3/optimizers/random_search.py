@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-from lap3.base import IntArray, NoConfig, Optimizer, register
+from lap3.base import IntArray, NoConfig, Optimizer
 from lap3.space import FloatArray
 
 
-@register
 class RandomSearch(Optimizer):
     """Uniform samples in a box, prior samples N(x0, sigma0^2 I) in an unbounded space."""
 

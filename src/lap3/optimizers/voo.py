@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.distance import cdist
 
-from lap3.base import IntArray, Optimizer, register
+from lap3.base import IntArray, Optimizer
 from lap3.space import FloatArray
 
 _CHUNK = 4  # tries drawn and tested together
@@ -56,7 +56,6 @@ class VOOConfig:
             raise ValueError(f"max_tries: expected a positive integer, got {self.max_tries!r}")
 
 
-@register
 class VOO(Optimizer):
     """VOO: uniform exploration mixed with sampling in the best point's Voronoi cell.
 

@@ -76,7 +76,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from lap3.base import IntArray, Optimizer, register
+from lap3.base import IntArray, Optimizer
 from lap3.space import FloatArray
 
 _VOOT_KEYS = (5001, 5002, 5003)
@@ -385,7 +385,6 @@ class _ActionTree(Optimizer):
             self._V[path] = np.maximum(self._V[path], r)
 
 
-@register
 class VOOT(_ActionTree):
     """VOOT: MCTS over plan steps whose new actions are VOO samples among the siblings.
 
@@ -431,7 +430,6 @@ class VOOT(_ActionTree):
         return C[-1]
 
 
-@register
 class RandDOOT(_ActionTree):
     """RandDOOT: MCTS over plan steps whose new actions are randomised-DOO samples in halved
     axis-aligned cells of the step's action range.

@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from lap3.diagnostics import c_k_estimate
+from lap3.partition.regret import c_k_estimate
 from lap3.partition.split import SplitConfig, SplitResult, split_node
 from lap3.space import FloatArray
 

@@ -6,7 +6,7 @@ parallelism is across trials); results come back to the main process, which alon
 recorded and reported at the end; it never loses the others.
 
 A task that is a :class:`PlanningTask` (e.g. a navigation episode) is run as a planning trial:
-a :class:`~lap3.planner.Planner` maximises the return from the episode's initial state, the best
+a :class:`~lap3.planning.planner.Planner` maximises the return from the episode's initial state, the best
 plan is executed open-loop, and its outcome (``success``, ``return``) is stored with the trial.
 """
 
@@ -24,9 +24,10 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
-from lap3.base import Optimizer, get_optimizer_class, make_optimizer
+from lap3.base import Optimizer
 from lap3.minimize import minimize
-from lap3.planner import Planner
+from lap3.planning.planner import Planner
+from lap3.registry import get_optimizer_class, make_optimizer
 from lap3.runner.experiments import Experiment, Setting, make_objective, task_family
 from lap3.runner.store import ResultStore
 from lap3.space import FloatArray
@@ -113,7 +114,7 @@ TASK_LATENT = "task"
 ``partition_latent`` (e.g. ``"nav-cnn-authors:MazeS3:7"``, which depends on the trial's seed)."""
 
 PLANNER_OPTIONS = ("action_corr",)
-"""Options of a planning setting that go to the :class:`~lap3.planner.Planner`, not the optimiser."""
+"""Options of a planning setting that go to the :class:`~lap3.planning.planner.Planner`, not the optimiser."""
 
 
 def method_options(options: dict[str, Any]) -> dict[str, Any]:
@@ -243,7 +244,7 @@ def validate(experiment: Experiment) -> None:
     Raises:
         ValueError: one message naming what is wrong.
     """
-    from lap3.base import available_methods
+    from lap3.registry import available_methods
 
     missing = []
     for method in sorted({s.method for s in experiment.settings}):

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from lap3.optimizers.lap3 import LaP3
 from lap3.runner.experiments import Experiment, make_objective
 from lap3.runner.report import _import_matplotlib, _slug
 from lap3.runner.rerun import (
@@ -64,13 +65,15 @@ def insight_records(experiment: Experiment, store: ResultStore,
     return out
 
 
-def sample_latents(opt: Any) -> FloatArray:
+def sample_latents(opt: LaP3) -> FloatArray:
     """The partition latent of every sample of a LaP3-family optimiser, shape (n, k), after a
     final :meth:`~lap3.optimizers.lap3.LaP3.rebuild` (so the latent map is fitted on all the
     samples; this replaces the optimiser's tree)."""
     opt.rebuild()
+    view = opt.partition
+    assert view is not None
     st = opt.store
-    Z = np.asarray(opt.latent_map.transform(st.X, st.features), dtype=float)
+    Z = np.asarray(view.latent_map.transform(st.X, st.features), dtype=float)
     return Z.reshape(st.n, -1)
 
 
@@ -102,16 +105,18 @@ def _draw(rerun: Rerun, outdir: Path, title: str, max_points: int,
     appending each file to ``written`` as soon as it exists."""
     from lap3.pictures import plot_latent_tsne, plot_partition_2d
 
-    opt: Any = rerun.optimizer  # LaP3-family: .tree, .latent_map, .rebuild()
+    opt = rerun.optimizer
     col = rerun.record.column
     slug = _slug(col)
-    if opt is None or not hasattr(opt, "rebuild") or not hasattr(opt, "latent_map"):
+    if not isinstance(opt, LaP3):
         note(f"insight: {col}: the optimiser keeps no partition; no pictures")
         return
-    if getattr(opt, "dim", None) == 2:
-        if opt.tree is None:
+    if opt.dim == 2:
+        if opt.partition is None:
             opt.rebuild()  # the run ended before its first partition
-        if opt.latent_map.uses_features:
+        view = opt.partition
+        assert view is not None
+        if view.latent_map.uses_features:
             note(f"insight: {col}: the partition latent uses rollout features; no partition "
                  "picture")
         else:

@@ -22,7 +22,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from lap3.base import Optimizer, get_optimizer_class
+from lap3.base import Optimizer
+from lap3.registry import get_optimizer_class
 from lap3.runner.execute import (
     Job,
     TrialOutcome,

@@ -8,7 +8,7 @@ returned with the returns (LaP3 partitions on them, ``latent="features"``; see
 :attr:`MiniGridObjective.partition_latent`):
 
 * ``"cnn"`` (default): the random 3-D CNN with average pooling over the full-grid symbolic frames
-  every 10 steps (SPEC 2.2; :class:`lap3.latent_grid.GridCNN`, weights seeded by the episode seed);
+  every 10 steps (SPEC 2.2; :class:`lap3.latents.grid_cnn.GridCNN`, weights seeded by the episode seed);
 * ``"frames"``: those frames themselves, flattened (zero after an early end);
 * ``"none"``: no features (partition on x: the "-nolatent" ablation of table 17).
 
@@ -83,7 +83,7 @@ class MiniGridObjective:
             raise ValueError(f"latent: expected one of {', '.join(LATENTS)}, got {self.latent!r}")
         self._env = mt.make_env(self.task)
         if self.latent == "cnn":
-            from lap3.latent_grid import GridCNN
+            from lap3.latents.grid_cnn import GridCNN
 
             self._cnn = GridCNN(seed=self.seed)
 

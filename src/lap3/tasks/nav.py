@@ -7,7 +7,7 @@ Each candidate is rolled out from the episode's initial state by the vectorised 
 
 * ``"cnn"``: top-down frames every 20 steps (:func:`lap3.envs.nav.render.rollout_frames`)
   through the paper's untrained random CNN, seeded by the environment seed
-  (:class:`lap3.latent_cnn.CNNFeaturizer`, 960 values; encoded once per rollout, SPEC 5);
+  (:class:`lap3.latents.nav_cnn.CNNFeaturizer`, 960 values; encoded once per rollout, SPEC 5);
 * ``"cnn-authors"``: the poses the same frames are drawn from
   (:func:`lap3.envs.nav.render.pose_features`), for the authors' latent CNN(|frames - batch
   mean|), which re-renders and re-encodes every sample at each rebuild (the paper's exact
@@ -55,7 +55,7 @@ refines around them (16 seeds, CNN latent: FourRooms 0 % with persist vs 62.5 % 
 
 ACTION_CORR = 0.9
 """Correlation of consecutive actions in the search coordinates of the ``"recommended"`` planning
-preset (:class:`lap3.action_noise.AR1Actions`, a Planner option). With white-noise coordinates
+preset (:class:`lap3.planning.action_noise.AR1Actions`, a Planner option). With white-noise coordinates
 (the paper's) a random plan is a random walk that rarely leaves the start's neighbourhood; with
 rho = 0.9 every method measured (LaP3, CEM, CMA-ES; 8 seeds each) solved all three tasks."""
 
@@ -101,7 +101,7 @@ def method_preset(method: str, task: str, preset: str = "paper") -> dict[str, An
 
 
 def planner_options(preset: str = "paper") -> dict[str, Any]:
-    """Options of the :class:`~lap3.planner.Planner` itself for a preset (any method).
+    """Options of the :class:`~lap3.planning.planner.Planner` itself for a preset (any method).
 
     ``"paper"``: none (the actions are searched directly); ``"recommended"``: search
     AR(1)-correlated coordinates, ``action_corr`` = :data:`ACTION_CORR`.
@@ -122,7 +122,7 @@ class NavObjective:
     """A navigation episode as a batched objective and as a planning task.
 
     Use :func:`nav_objective` to build one. Calling it maximises nothing by itself: values are
-    returns (higher is better), for :func:`lap3.maximize` or :class:`lap3.planner.Planner`.
+    returns (higher is better), for :func:`lap3.maximize` or :class:`lap3.planning.planner.Planner`.
 
     Attributes:
         task: Task name.
@@ -156,7 +156,7 @@ class NavObjective:
         self.layout = make_layout(self.task, self.seed)
         self.sim = NavSim(self.layout)
         if self.latent == "cnn":
-            from lap3.latent_cnn import CNNFeaturizer
+            from lap3.latents.nav_cnn import CNNFeaturizer
 
             self.featurizer = CNNFeaturizer.from_layout(self.layout, seed=self.seed)
 
@@ -197,8 +197,6 @@ class NavObjective:
         features.
         """
         if self.latent == "cnn-authors":
-            import lap3.latent_cnn  # noqa: F401  (registers the latent)
-
             return f"nav-cnn-authors:{self.task}:{self.seed}"
         return "x" if self.latent == "none" else "features"
 
@@ -211,7 +209,7 @@ class NavObjective:
 
             return np.asarray(pose_features(ro.positions, ro.headings, ro.alive, every=FRAME_EVERY), float)
         if self.latent == "positions":
-            from lap3.latent_cnn import positions_features
+            from lap3.latents.nav_cnn import positions_features
 
             return np.asarray(positions_features(ro.positions, ro.alive, every=FRAME_EVERY), float)
         feats = self.featurizer.encode_rollouts(ro.positions, ro.headings, ro.alive, every=FRAME_EVERY)

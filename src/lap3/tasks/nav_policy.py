@@ -19,9 +19,9 @@ State features phi (``features=``):
 * ``"state"`` (k = 4): the agent position normalised to [-1, 1] over the floor plan, and
   sin / cos of the heading (the direction of the last action: the only memory the state has).
 * ``"cnn"`` (k = 480 for the paper's 60 x 80 frames): the paper's untrained random 3-D CNN
-  (:class:`lap3.latent_cnn.CNNFeaturizer`, seeded by the environment seed, as the LaP3 objective's)
+  (:class:`lap3.latents.nav_cnn.CNNFeaturizer`, seeded by the environment seed, as the LaP3 objective's)
   on a one-frame clip of the agent's current top-down frame; the size comes from
-  :meth:`~lap3.latent_cnn.CNNFeaturizer.n_features` (1 frame). The encoding is **exact**, no
+  :meth:`~lap3.latents.nav_cnn.CNNFeaturizer.n_features` (1 frame). The encoding is **exact**, no
   approximation: a frame is the layout's static background with the agent's pixels painted over
   it, so it is a function of the set of agent pixels alone (the background holds no agent-coloured
   pixel; checked). That set is computed cheaply for every (position, heading) and used as the key
@@ -102,7 +102,7 @@ class _CNNStateFeatures:
 
     def __init__(self, layout: Any, seed: int) -> None:
         from lap3.envs.nav import render
-        from lap3.latent_cnn import CNNFeaturizer
+        from lap3.latents.nav_cnn import CNNFeaturizer
 
         self.layout = layout
         self.featurizer = CNNFeaturizer.from_layout(layout, seed=seed)
@@ -380,7 +380,7 @@ class PolicySearchTask:
     """:class:`NavPolicyObjective` in the runner's planning-trial protocol (appendix table 10).
 
     The "plan" is the weight vector, seen as P steps of one real (``horizon`` = P,
-    ``action_dim`` = 1), so a planning trial (the :class:`~lap3.planner.Planner`, budget, seed,
+    ``action_dim`` = 1), so a planning trial (the :class:`~lap3.planning.planner.Planner`, budget, seed,
     success metrics) searches policy weights with any registered optimiser.
     """
 

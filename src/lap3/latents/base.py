@@ -1,17 +1,16 @@
-"""Latent maps s(.): what the partition tree clusters and separates (SPEC section 1).
+"""Latent maps s(.): what the partition tree clusters and separates (Algorithm 2's input).
 
 A latent map turns a batch of points X (and, when the objective returns them, per-sample
 features such as rollout frames) into partition vectors Z. LaP3's point is that Z may differ from
 the optimised space: partitioning on trajectory outcomes instead of action sequences.
 
-Maps are registered by name so that task packages add their own (e.g. an image CNN) and a
-configuration stays a plain string.
+The protocol and the generic maps (identity, the told features, PCA); the registry by name is
+:mod:`lap3.latents`.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import Any, Protocol, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -100,47 +99,3 @@ class PCALatent:
         if self._mean is None or self._comp is None:
             raise RuntimeError("PCALatent.transform called before fit")
         return (self._src(X, features) - self._mean) @ self._comp.T
-
-
-LatentFactory = Callable[..., LatentMap]
-_LATENTS: dict[str, LatentFactory] = {
-    "x": lambda **kw: IdentityLatent(),
-    "identity": lambda **kw: IdentityLatent(),
-    "features": lambda **kw: FeatureLatent(),
-    "pca": lambda latent_dim=None, **kw: PCALatent(latent_dim or 8, "x"),
-    "pca-features": lambda latent_dim=None, **kw: PCALatent(latent_dim or 8, "features"),
-}
-
-
-def register_latent(name: str, factory: LatentFactory) -> None:
-    """Make a latent map available to optimiser configs by ``name``."""
-    _LATENTS[name] = factory
-
-
-def available_latents() -> list[str]:
-    """Registered latent map names (plus ``"auto"``)."""
-    return ["auto", *sorted(_LATENTS)]
-
-
-def is_latent_name(name: str) -> bool:
-    """Whether ``name`` is ``"auto"``, a registered name, or ``"registered:arg:..."``.
-
-    The ``name:arg`` form passes string arguments to the factory (e.g. the navigation latent
-    ``"nav-cnn-authors:MazeS3:0"`` needs the task and seed to re-render frames), so that a
-    configuration stays a plain string, serialisable in checkpoints.
-    """
-    return name == "auto" or name.split(":", 1)[0] in _LATENTS
-
-
-def make_latent(name: str, has_features: bool, **kwargs: Any) -> LatentMap:
-    """Build a latent map; ``"auto"`` means the features when told, else x itself.
-
-    ``"base:a:b"`` calls the factory registered as ``base`` with positional arguments
-    ``("a", "b")`` (see :func:`is_latent_name`).
-    """
-    if name == "auto":
-        name = "features" if has_features else "x"
-    base, *args = name.split(":")
-    if base not in _LATENTS:
-        raise ValueError(f"latent: unknown latent map {name!r}; choose from {', '.join(available_latents())}")
-    return _LATENTS[base](*args, **kwargs)

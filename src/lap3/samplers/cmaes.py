@@ -1,62 +1,147 @@
-"""Inner samplers: propose candidates inside the leaf the MCTS walk selected (SPEC 1.4).
+"""CMA-ES as LaP3's inner sampler: warm-started streams inside the selected leaf.
 
-One protocol (:class:`InnerSampler`) so that CMA-ES, uniform/Sobol and, later, TuRBO plug into
-the same loop. A sampler sees a :class:`LeafContext` and returns candidates plus opaque tokens;
-it is told each candidate's value through the same tokens.
+A batch-friendly wrapper around pycma's ``CMAEvolutionStrategy``.
+
+pycma updates its distribution once per generation of ``popsize`` samples. The wrapper hands out
+candidates one batch at a time (any size), collects their values in any order, and tells pycma a
+generation as soon as all of its members are known. Randomness comes from a
+``numpy.random.Generator`` passed in (pycma's ``randn`` option), never from numpy's global RNG.
 """
 
 from __future__ import annotations
 
 import warnings
-from collections.abc import Callable
+from collections import deque
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any
 
+import cma
 import numpy as np
 from numpy.typing import NDArray
-from scipy.stats import qmc
 
-from lap3._cma import CMAStream
+from lap3.samplers.base import LeafContext, _in_region
 from lap3.space import FloatArray, Space
 
-RegionTest = Callable[[FloatArray], NDArray[np.bool_]]
 
+class CMAStream:
+    """One CMA-ES run whose candidates are asked and told in arbitrary batch sizes.
 
-@dataclass
-class LeafContext:
-    """What a sampler knows about the selected leaf.
-
-    Attributes:
-        key: Identifies the leaf within the current tree (its path).
-        epoch: Tree rebuild counter.
-        indices: Store rows of the leaf's samples.
-        X: The leaf's points, shape (m, D).
-        utility: Their utilities (higher is better), shape (m,).
-        region: Tests whether candidate points lie in the leaf's region, or None when the
-            latent is not computable from x (LaP3 on rollout features).
-        holds_best: Whether the leaf held the best sample when the tree was built.
+    Args:
+        x0: Initial mean, shape (D,).
+        sigma0: Initial step size.
+        rng: Random generator used for all of pycma's normal samples.
+        space: Search space (a box becomes pycma's bounds).
+        popsize: Population size (None: pycma's default 4 + 3 ln D).
+        options: Extra pycma options.
     """
 
-    key: tuple[int, ...]
-    epoch: int
-    indices: NDArray[np.intp]
-    X: FloatArray
-    utility: FloatArray
-    region: RegionTest | None
-    holds_best: bool = False
+    def __init__(
+        self,
+        x0: FloatArray,
+        sigma0: float,
+        rng: np.random.Generator,
+        space: Space,
+        popsize: int | None = None,
+        options: dict[str, Any] | None = None,
+    ) -> None:
+        self._rng = rng
+        opts: dict[str, Any] = {
+            "randn": self._randn,
+            "seed": np.nan,
+            "verbose": -9,
+            "verb_disp": 0,
+            "verb_log": 0,
+            "tolfun": 0.0,
+            "tolfunhist": 0.0,
+            "tolflatfitness": 1e9,
+            "tolstagnation": int(1e9),
+            # pycma switches to TPA step-size adaptation at high dimension, which needs each
+            # generation told before the next is asked; CSA allows generations in flight.
+            "AdaptSigma": cma.sigma_adaptation.CMAAdaptSigmaCSA,
+        }
+        if space.lower is not None and space.upper is not None:
+            opts["bounds"] = [space.lower.tolist(), space.upper.tolist()]
+        if popsize is not None:
+            opts["popsize"] = int(popsize)
+        if options:
+            opts.update(options)
+        x0 = np.asarray(x0, dtype=float)
+        if space.lower is not None and space.upper is not None:
+            # pycma rejects an initial mean on the boundary; keep it strictly inside.
+            eps = 1e-9 * (space.upper - space.lower)
+            x0 = np.clip(x0, space.lower + eps, space.upper - eps)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            self.es = cma.CMAEvolutionStrategy(x0, float(sigma0), opts)
+        self.popsize = int(self.es.popsize)
+        self._queue: deque[tuple[int, int]] = deque()
+        self._gens: dict[int, dict[str, Any]] = {}
+        self._next_gen = 0
+        self.n_generations = 0
+        self.best_value = float("inf")
 
+    def _randn(self, *shape: int) -> FloatArray:
+        return self._rng.standard_normal(shape)
 
-class InnerSampler(Protocol):
-    """Protocol of an inner solver."""
+    @property
+    def sigma(self) -> float:
+        """Current overall step size."""
+        return float(self.es.sigma)
 
-    def propose(self, ctx: LeafContext, n: int) -> tuple[FloatArray, list[Any]]:
-        """``n`` candidates for the leaf and one token per candidate."""
+    @property
+    def mean(self) -> FloatArray:
+        """Current distribution mean."""
+        return np.asarray(self.es.mean, dtype=float).copy()
 
-    def observe(self, tokens: list[Any], values: FloatArray, indices: NDArray[np.intp]) -> None:
-        """Values (minimised, finite) of earlier candidates, with their store rows."""
+    def stopped(self) -> bool:
+        """Whether pycma reports a termination condition (e.g. step size collapsed)."""
+        if self.sigma < 1e-12:
+            return True
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return bool(self.es.stop())
 
-    def on_rebuild(self) -> None:
-        """Called after the tree is rebuilt."""
+    def ask(self, n: int) -> tuple[FloatArray, list[tuple[int, int]]]:
+        """``n`` candidates and their ids (generation, member)."""
+        out: list[FloatArray] = []
+        ids: list[tuple[int, int]] = []
+        while len(out) < n:
+            if not self._queue:
+                self._new_generation()
+            g, j = self._queue.popleft()
+            out.append(self._gens[g]["X"][j])
+            ids.append((g, j))
+        return np.array(out), ids
+
+    def _new_generation(self) -> None:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            sols = self.es.ask()
+        X = np.array(sols, dtype=float)
+        g = self._next_gen
+        self._next_gen += 1
+        self._gens[g] = {"X": X, "raw": sols, "vals": np.full(len(X), np.nan), "left": len(X)}
+        self._queue.extend((g, j) for j in range(len(X)))
+
+    def tell(self, ids: list[tuple[int, int]], values: FloatArray) -> None:
+        """Record values (finite, minimised) for candidates previously asked."""
+        for (g, j), val in zip(ids, values, strict=True):
+            gen = self._gens.get(g)
+            if gen is None or not np.isnan(gen["vals"][j]):
+                continue  # unknown or already told: ignore duplicates
+            gen["vals"][j] = float(val)
+            gen["left"] -= 1
+            self.best_value = min(self.best_value, float(val))
+            if gen["left"] == 0:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    if getattr(self.es, "_flgtelldone", False):
+                        # Several generations were in flight and one was told already:
+                        # pycma insists on ask/tell alternation, so re-open the iteration.
+                        self.es.ask()
+                    self.es.tell(gen["raw"], gen["vals"].tolist())
+                self.n_generations += 1
+                del self._gens[g]
 
 
 def warm_start(X: FloatArray, utility: FloatArray, top_k: int, sigma_mult: float,
@@ -76,35 +161,6 @@ def warm_start(X: FloatArray, utility: FloatArray, top_k: int, sigma_mult: float
     if spread <= 0:
         spread = fallback_sigma
     return mean, max(sigma_min, spread) * sigma_mult
-
-
-def _in_region(region: RegionTest | None, space: Space, n: int,
-               draw: Callable[[int, float], FloatArray], tries: int) -> FloatArray:
-    """Rejection sampling into the region (LaMCTS's restriction).
-
-    ``draw(m, shrink)`` proposes m points with its spread scaled by ``shrink``; each round that
-    hits too few points halves the spread, so small regions in high dimension are still found
-    in a few rounds instead of by thousands of rejected draws.
-    """
-    if region is None:
-        return space.clip(draw(n, 1.0))
-    got: list[FloatArray] = []
-    have = 0
-    shrink = 1.0
-    last = None
-    for _ in range(tries):
-        C = space.clip(draw(max(8 * n, 64), shrink))
-        last = C
-        ok = C[region(C)]
-        if ok.size:
-            got.append(ok)
-            have += ok.shape[0]
-        if have >= n:
-            return np.concatenate(got)[:n]
-        shrink *= 0.5
-    # Region too small to hit: keep what was found, complete with the last (tightest) draws.
-    assert last is not None
-    return np.concatenate([*got, last])[:n]
 
 
 @dataclass
@@ -243,43 +299,3 @@ class CMAESSampler:
             s.cma.tell([cid], np.array([v]))
             if v < s.best_value:
                 s.best_value, s.best_idx = float(v), int(idx)
-
-
-class UniformSampler:
-    """Uniform (or scrambled Sobol) samples in the leaf.
-
-    With a region test: rejection sampling inside the bounding box of the leaf's samples.
-    Without one: uniform in that bounding box (the region's samples span it).
-    """
-
-    def __init__(self, space: Space, rng: np.random.Generator, sobol: bool = True,
-                 region_tries: int = 8) -> None:
-        self.space = space
-        self.rng = rng
-        self.sobol = sobol
-        self.region_tries = region_tries
-
-    def on_rebuild(self) -> None:
-        """Nothing to do."""
-
-    def propose(self, ctx: LeafContext, n: int) -> tuple[FloatArray, list[Any]]:
-        """Uniform candidates in the leaf's bounding box (rejection-sampled into the region)."""
-        lo = ctx.X.min(axis=0)
-        hi = ctx.X.max(axis=0)
-        width = np.maximum(hi - lo, 1e-9 * (1 + np.abs(lo)))
-        d = self.space.dim
-
-        def draw(m: int, shrink: float) -> FloatArray:
-            if self.sobol:
-                eng = qmc.Sobol(d, scramble=True, seed=self.rng)
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore")  # balance warning for m != 2^k
-                    u = eng.random(m)
-            else:
-                u = self.rng.random((m, d))
-            return lo + (0.5 - 0.5 * shrink) * width + u * (shrink * width)
-
-        return _in_region(ctx.region, self.space, n, draw, self.region_tries), [None] * n
-
-    def observe(self, tokens: list[Any], values: FloatArray, indices: NDArray[np.intp]) -> None:
-        """Uniform sampling keeps no state."""

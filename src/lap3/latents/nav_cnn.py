@@ -33,7 +33,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from lap3.latent import FeatureLatent, register_latent
 from lap3.space import FloatArray
 
 F32 = NDArray[np.float32]
@@ -391,16 +390,9 @@ def positions_features(positions: FloatArray, alive: NDArray[np.bool_] | None, e
     return np.take_along_axis(pos, steps[:, ::every, None], axis=1).reshape(b, -1)
 
 
-register_latent("cnn", lambda **kw: CNNLatent())
-register_latent("cnn-authors", lambda **kw: AuthorsCNNLatent())
 
-
-def _nav_authors_latent(task: str, seed: str, **kw: Any) -> AuthorsCNNLatent:
+def nav_authors_latent(task: str, seed: str, **kw: Any) -> AuthorsCNNLatent:
+    """``"nav-cnn-authors:TASK:SEED"``: the authors' latent on pose features of that navigation episode."""
     from lap3.envs.nav.layouts import make_layout
 
     return AuthorsCNNLatent(seed=int(seed), layout=make_layout(task, int(seed)))
-
-
-register_latent("nav-cnn-authors", _nav_authors_latent)
-"""``"nav-cnn-authors:TASK:SEED"``: the authors' latent on pose features of that navigation episode."""
-register_latent("positions", lambda **kw: FeatureLatent())  # the told positions_features, as they are

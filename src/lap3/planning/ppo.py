@@ -40,7 +40,7 @@ ACTION_BOUND = 3.0
 """SB3 needs a bounded action box: raw actions are clipped to [-3, 3] before the simulator's tanh
 (tanh(3) = 0.995, so nearly the full step s is reachable)."""
 
-_INSTALL_HINT = "lap3.baselines_rl needs torch and stable-baselines3: pip install 'lap3[rl]'"
+_INSTALL_HINT = "lap3.planning.ppo needs torch and stable-baselines3: pip install 'lap3[rl]'"
 
 DEFAULT_PPO: dict[str, Any] = {"n_steps": 256, "batch_size": 256}
 """Options of :func:`ppo_plan` that differ from stable-baselines3's PPO defaults: with 8 copies a

@@ -16,7 +16,7 @@ samples around it) and, with ``warm_start_eval=True``, it is also evaluated firs
 of the budget), so a replan never returns a worse plan than the one it replaces.
 
 ``action_corr=rho > 0`` makes the optimiser search time-correlated coordinates instead of the
-actions themselves (:class:`lap3.action_noise.AR1Actions`): every candidate the optimiser
+actions themselves (:class:`lap3.planning.action_noise.AR1Actions`): every candidate the optimiser
 proposes is decoded to actions before ``evaluate`` sees it, plans and warm starts are given in
 actions, so nothing outside the planner changes. ``rho = 0`` (default) is the paper's setting.
 """
@@ -31,9 +31,10 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.optimize import OptimizeResult
 
-from lap3.action_noise import AR1Actions
-from lap3.base import Optimizer, get_optimizer_class, make_config, make_optimizer
+from lap3.base import Optimizer, make_config
 from lap3.minimize import Callback, _split_output, maximize
+from lap3.planning.action_noise import AR1Actions
+from lap3.registry import get_optimizer_class, make_optimizer
 from lap3.space import FloatArray, Space
 
 Evaluate = Callable[[Any, FloatArray], Any]

@@ -8,7 +8,7 @@ tables, so the object type does not outweigh the colour by its larger index rang
 Network (the navigation CNN of SPEC 2.1 with average pooling): 3 x [conv 3x3x3, padding 1, with
 bias -> average-pool kernel 3, stride 2, padding 1 (zero padding counted, as PyTorch's default)],
 channels 3 -> 6 -> 6 -> 6, no non-linearity, weights uniform(+-1/sqrt(fan_in)) from a seeded
-Generator (:class:`lap3.latent_cnn.RandomCNN3D`). Sizes follow the input: an axis is pooled only
+Generator (:class:`lap3.latents.nav_cnn.RandomCNN3D`). Sizes follow the input: an axis is pooled only
 while the pooled length stays at least ``min_size`` (3), so a 6 x 6 grid keeps a 3 x 3 map instead
 of collapsing to one cell, 8 x 8 ends at 4 x 4 and the 25 x 25 MultiRoom grid at 4 x 4
 (:func:`grid_cnn_output_shape`).
@@ -30,7 +30,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from lap3.latent_cnn import RandomCNN3D
+from lap3.latents.nav_cnn import RandomCNN3D
 
 F32 = NDArray[np.float32]
 MIN_SIZE = 3
