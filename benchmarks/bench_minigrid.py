@@ -4,7 +4,7 @@
     python benchmarks/bench_minigrid.py --speed                     # DoorKey-6x6 rollouts, timed
 
 Trial i plans environment seed i open-loop with 2000 rollouts (the paper's budget) over the
-logits of every step (SPEC 2.2) and executes the best plan. Every finished trial is appended to a
+logits of every step (docs/tasks.md §8) and executes the best plan. Every finished trial is appended to a
 JSON-lines file at once, so an interrupted run resumes (``--out``).
 """
 
@@ -22,10 +22,10 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import numpy as np  # noqa: E402
 
 from _trials import load_rows, run_missing  # noqa: E402
-from lap3.envs.minigrid_tasks import TASKS as _SPECS  # noqa: E402
+from lap3.envs.minigrid_tasks import TASKS as _GRID_TASKS  # noqa: E402
 from lap3.runner.tables_minigrid import PAPER_RETURNS  # noqa: E402
 
-TASKS = tuple(_SPECS)
+TASKS = tuple(_GRID_TASKS)
 PAPER = {label: tuple(m for m, _ in PAPER_RETURNS[row]) for label, row in (
     ("lap3", "LaP3"), ("lap3-mean", "LaP3-mean"), ("lap3-nolatent", "LaP3-nolatent"),
     ("lap3-phih", "LaP3-latent Φh"))}

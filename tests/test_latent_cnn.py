@@ -1,4 +1,4 @@
-"""The random-CNN partition latent (SPEC 2.1) and its cached, sparse evaluation (SPEC 5)."""
+"""The random-CNN partition latent (docs/tasks.md §6), its cached, sparse evaluation (docs/pitfalls.md §6)."""
 
 from __future__ import annotations
 

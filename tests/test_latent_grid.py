@@ -1,4 +1,4 @@
-"""The MiniGrid CNN latent (SPEC 2.2) and the incremental frame encoder."""
+"""The MiniGrid CNN latent (docs/tasks.md §8) and the incremental frame encoder."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Top-down frames of the navigation tasks (SPEC 2.1 observation)."""
+"""Top-down frames of the navigation tasks (docs/tasks.md §6)."""
 
 from __future__ import annotations
 

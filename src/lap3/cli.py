@@ -141,8 +141,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_minimize)
 
     p = sub.add_parser("plan", formatter_class=fmt, help="plan one navigation or MiniGrid episode",
-                       description="Plan one episode of a navigation (SPEC 2.1) or MiniGrid task "
-                                   "(SPEC 2.2; over action logits) open loop "
+                       description="Plan one episode of a navigation (appendix H.1) or MiniGrid task "
+                                   "(appendix table 13; over action logits) open loop "
                                    "with the paper's options for the method, print success, "
                                    "return and time, and optionally draw the path.",
                        epilog="example:\n  lap3 plan MazeS3 --seed 0 --method lap3 --budget 2000 "

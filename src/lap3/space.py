@@ -2,7 +2,7 @@
 
 Every optimiser works on a :class:`Space`. A box space samples its initial points uniformly
 (Latin hypercube) and keeps candidates inside the box; an unbounded space draws its initial
-points from N(x0, sigma0^2 I), as the authors do for the planning tasks (SPEC section 1, step 1).
+points from N(x0, sigma0^2 I), as the authors do for the planning tasks (appendix G; docs/algorithm.md §2).
 """
 
 from __future__ import annotations

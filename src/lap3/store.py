@@ -1,7 +1,7 @@
-"""Append-only storage of every evaluated sample (SPEC section 1: LaP3 keeps all samples).
+"""Append-only storage of every evaluated sample (docs/algorithm.md §1: LaP3 keeps all samples).
 
 Arrays grow by doubling, so adding a sample is amortised O(1) (the authors' per-sample
-``np.concatenate`` made a run O(n^2); SPEC section 5).
+``np.concatenate`` made a run O(n^2); docs/pitfalls.md §5).
 """
 
 from __future__ import annotations

@@ -1,4 +1,5 @@
-"""MiniGrid planning tasks (SPEC §2.2) on Farama's ``minigrid`` package, with the LaP³ authors' changes.
+"""MiniGrid planning tasks (docs/tasks.md §8) on Farama's ``minigrid`` package, with the LaP³ authors'
+changes.
 
 The environments are the package's own classes (``DoorKeyEnv``, ``KeyCorridorEnv``, ``MultiRoomEnv``);
 the modifications are applied by a subclass built on top of each of them (:func:`make_env`), never by a
@@ -10,7 +11,7 @@ fork:
 * **timeout reward** ``-(squared grid distance from the agent to the target)``, the target being the
   goal square (DoorKey, MultiRoom) or the ball (KeyCorridor), given on the step that reaches the
   episode length when the task was not completed on that step;
-* **balls cannot be picked up**: a ``pickup`` facing a ball leaves the ball where it is (SPEC 2.2).
+* **balls cannot be picked up**: a ``pickup`` facing a ball leaves the ball where it is (docs/tasks.md §8).
   This is the modification that changes what "success" means: KeyCorridor's mission ("pick up the
   ball") can no longer be completed, every episode runs to the timeout and its return is the
   shaped ``-d^2`` (at best -1, next to the ball; table 13's KeyCorridor values are negative for that

@@ -1,11 +1,11 @@
-"""The random 3-D CNN partition latent for MiniGrid episodes (SPEC 2.2; appendix tables 13, 17).
+"""The random 3-D CNN partition latent for MiniGrid episodes (docs/tasks.md §8; appendix tables 13, 17).
 
 Input: a rollout's full-grid symbolic frames every 10 steps, (B, F, W, H, 3) uint8 with channels
 (object type, colour, state) as :func:`lap3.envs.minigrid_tasks.rollout_logits` records them (zero
 frames after an early end). Each channel is scaled to [0, 1] by its largest value in ``minigrid``'s
 tables, so the object type does not outweigh the colour by its larger index range.
 
-Network (the navigation CNN of SPEC 2.1 with average pooling): 3 x [conv 3x3x3, padding 1, with
+Network (the navigation CNN of docs/tasks.md §6 with average pooling): 3 x [conv 3x3x3, padding 1, with
 bias -> average-pool kernel 3, stride 2, padding 1 (zero padding counted, as PyTorch's default)],
 channels 3 -> 6 -> 6 -> 6, no non-linearity, weights uniform(+-1/sqrt(fan_in)) from a seeded
 Generator (:class:`lap3.latents.nav_cnn.RandomCNN3D`). Sizes follow the input: an axis is pooled only

@@ -1,11 +1,11 @@
-"""The authors' random-CNN partition latent for the navigation tasks, in NumPy (SPEC 2.1 and 5).
+"""The authors' random-CNN partition latent for the navigation tasks, in NumPy (docs/tasks.md §6).
 
-The network (SPEC 2.1): an untrained random 3-D CNN over a rollout's video, 3 x [conv 3x3x3,
+The network (docs/tasks.md §6): an untrained random 3-D CNN over a rollout's video, 3 x [conv 3x3x3,
 padding 1 -> max-pool 3, stride 2, padding 1], channels 3 -> 6 -> 6 -> 6, no non-linearity: 11 or
-13 frames of 60 x 80 give 6 x 2 x 8 x 10 = 960 features. Sizes follow the input (SPEC 5). Weights
-and biases are uniform(+-1/sqrt(fan_in)) as in PyTorch, from a seeded Generator. Videos are
-channels-last uint8 (B, F, H, W, 3) from :mod:`lap3.envs.nav.render`, on the 0..255 scale as in
-the authors' code; features are flattened in PyTorch's (C, F, H, W) order.
+13 frames of 60 x 80 give 6 x 2 x 8 x 10 = 960 features. Sizes follow the input
+(docs/pitfalls.md §10). Weights and biases are uniform(+-1/sqrt(fan_in)) as in PyTorch, from a
+seeded Generator. Videos are channels-last uint8 (B, F, H, W, 3) from :mod:`lap3.envs.nav.render`,
+on the 0..255 scale as in the authors' code; features are flattened in PyTorch's (C, F, H, W) order.
 
 Two definitions. They differ because max-pool and |.| are not linear: CNN(|f - mean|) cannot be
 had from cached CNN(f).
@@ -13,7 +13,7 @@ had from cached CNN(f).
 * Default, cached (:class:`CNNFeaturizer`, latent ``"cnn"``): features = CNN(frames - background),
   the layout's static agent-free frame (so dead, all-zero frames give -background). Each sample is
   encoded ONCE, when evaluated; the objective returns it as the candidate's ``features``, and at
-  each rebuild :class:`CNNLatent` only centres them by the batch mean (SPEC 5: no re-encoding).
+  each rebuild :class:`CNNLatent` only centres them by the batch mean (no re-encoding: docs/pitfalls.md §6).
 * The authors' (:class:`AuthorsCNNLatent`, latent ``"cnn-authors"``): CNN(|frames - batch mean|),
   the mean over all samples, every sample re-encoded at each fit; it keeps the uint8 frames. For
   the ablation and as a cross-check.
@@ -81,8 +81,9 @@ def _rows_matmul(a: F32, b: F32, block: int = 2048) -> F32:
 
 
 class RandomCNN3D:
-    """Untrained 3-D CNN of the authors (SPEC 2.1) with weights from ``default_rng(seed)``; ``channels``
-    input first; ``bias`` as PyTorch's default (the authors' model). Dense and exact sparse passes."""
+    """Untrained 3-D CNN of the authors (docs/tasks.md §6), weights from ``default_rng(seed)``;
+    ``channels`` input first; ``bias`` as PyTorch's default (the authors' model). Dense and exact
+    sparse passes."""
 
     def __init__(self, seed: int = 0, channels: tuple[int, ...] = (3, 6, 6, 6), bias: bool = True) -> None:
         rng = np.random.default_rng(seed)

@@ -1,5 +1,5 @@
 """iCEM (Pinneri et al. 2020, "Sample-efficient Cross-Entropy Method for Real-time Planning"),
-a modern CEM peer the project compares against (SPEC section 3).
+a modern CEM peer the project compares against (docs/protocol.md §3).
 
 Three of iCEM's changes to :class:`lap3.optimizers.cem.CEM` apply to a fixed-budget optimiser:
 

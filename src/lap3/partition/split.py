@@ -1,7 +1,7 @@
 """One split of Algorithm 2 (appendix A, lines 6-9): 2-means, then an SVM boundary.
 
 Line 7: the node's samples are clustered by 2-means on [s(x), value]. The authors clustered the
-raw vectors, so with a high-dimensional latent the value column hardly mattered (SPEC 1.2). Here
+raw vectors, so with a high-dimensional latent the value column hardly mattered (docs/algorithm.md §4). Here
 each latent column is z-scored within the node and the latent block is scaled by 1/sqrt(k), so it
 carries unit total variance; the z-scored value column gets weight ``value_weight`` (default 1).
 The value thus counts as much as the whole latent, whatever k is.

@@ -1,6 +1,6 @@
 """The partition tree of Algorithm 2, built lazily.
 
-The tree is rebuilt from all samples every ``repartition_every`` evaluations (SPEC 1.2). A node
+The tree is rebuilt from all samples every ``repartition_every`` evaluations (docs/algorithm.md §3). A node
 is split only when something needs its children (a selection walk, :meth:`build_all`, a
 membership test). Each node's split uses a random stream derived from (seed, rebuild epoch, node
 path) alone, so the lazily built tree is exactly the tree a full breadth-first build (Algorithm 2's

@@ -1,4 +1,4 @@
-"""Selection (SPEC 1.3): the MCTS walk by UCB on the node's max value (LaP3) or mean (LaMCTS).
+"""Selection (docs/algorithm.md §5): the MCTS walk by UCB on the node's max value (LaP3) or mean (LaMCTS).
 
 UCB(child) = v(child) + 2 Cp sqrt(2 g(n_parent) / n_child), with g = sqrt (the authors' code) or
 log (the paper's text). Visit counts n include the node's pending candidates (asked, not yet

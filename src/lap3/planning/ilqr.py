@@ -21,7 +21,7 @@ Tassa, Erez & Todorov 2012) for a batched discrete-time model ``step(states (B, 
 * stop when an accepted step changes J by less than ``tol`` relative, when the expected reduction
   is below that, at ``max_iter``, or when mu exceeds ``mu_max``.
 
-:func:`ilqr_plan` applies it to a navigation episode (SPEC 2.1): the state is the agent position,
+:func:`ilqr_plan` applies it to a navigation episode (appendix H.1): the state is the agent position,
 the model is the simulator's own move-or-reject rule (:func:`lap3.tasks.nav_policy.nav_transition`,
 collisions honoured exactly, and a reached goal absorbing as the episode's early end), the cost
 the squared terminal distance to the goal plus a tiny action regulariser.
@@ -431,7 +431,7 @@ def ilqr_plan(task: str, seed: int, *, init: str = "zeros", init_sigma: float = 
     """Plan a navigation episode open-loop with iLQR (appendix G), run to convergence.
 
     The model state is the agent position; its transition is the simulator's rule (walls and
-    boxes reject the whole step, SPEC 2.1) with the goal absorbing for MazeS3 / FourRooms (the
+    boxes reject the whole step, docs/tasks.md §1) with the goal absorbing for MazeS3 / FourRooms (the
     episode's early end), so the model's trajectory IS the simulator's for every plan. The cost is
     :class:`NavILQRCost`. Derivatives are finite differences through the real transition: where a
     step is rejected, the action has no effect and no gradient, which is why iLQR gets stuck in

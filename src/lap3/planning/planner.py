@@ -1,8 +1,8 @@
 """A trajectory-optimising planner that speaks rewards (maximises returns).
 
 The planner optimises a whole action sequence, flattened to x in R^(H*A), with any registered
-optimiser, in an unbounded space with the Gaussian prior N(x0, sigma0^2 I) (SPEC section 1,
-step 1: sigma_init = 8 for the navigation tasks). Candidate sequences are scored by a batched
+optimiser, in an unbounded space with the Gaussian prior N(x0, sigma0^2 I) (appendix G,
+docs/algorithm.md §2: sigma_init = 8 for the navigation tasks). Candidate sequences are scored by a batched
 rollout function ``evaluate(state, action_seqs[B, H, A]) -> returns[B]`` (or ``-> (returns,
 features)``, the features feeding latent partitions). Model: mbrl-lib's
 ``TrajectoryOptimizerAgent`` and pytorch_mppi's ``MPPI``.

@@ -11,7 +11,7 @@ the trained policy's deterministic (mean-action) rollout of that episode, scored
 Observation. The paper does not say what its PPO observed, so the choice here is ours: a small
 state vector (agent centre, then each goal box centre, both mapped to [-1, 1] by the floor's
 extent; sin and cos of the heading; the time fraction t / T). Rewards are the task's own sparse
-return, paid on the episode's last step (SPEC 2.1). Every episode end, the timeout included, is a
+return, paid on the episode's last step (appendix H.1). Every episode end, the timeout included, is a
 true terminal (no value bootstrapping): with t / T observed, the time limit is part of the task.
 
 torch and stable-baselines3 are imported on first use; without them :func:`ppo_plan` and
@@ -59,7 +59,7 @@ def _require() -> None:
 
 
 class NavBatch:
-    """``n`` copies of one navigation episode stepped together in NumPy (SPEC 2.1 rules).
+    """``n`` copies of one navigation episode stepped together in NumPy (docs/tasks.md §1 rules).
 
     Each copy keeps its own position, heading and step count; :meth:`step` applies one action per
     copy with exactly the arithmetic of :meth:`NavSim.rollout`, and :meth:`reset` puts chosen

@@ -1,7 +1,7 @@
 """The registered experiments: one per appendix table (``lap3 bench NAME``).
 
 Synthetic functions (appendix table 4) and the navigation planning tables (appendix tables 5, 7,
-11, 12, 16; SPEC 2.1). Importing :mod:`lap3.runner` registers them; the navigation task family is
+11, 12, 16; appendix H.1). Importing :mod:`lap3.runner` registers them; the navigation task family is
 registered here too (its tasks list as unavailable until the simulator is importable).
 """
 
@@ -79,7 +79,7 @@ register_experiment(Experiment(
 ))
 
 
-# -- navigation (SPEC 2.1): trial i = environment seed i, success % over trials -------------
+# -- navigation (appendix H.1): trial i = environment seed i, success % over trials ---------
 register_task_family("nav", nav_task_names, make_nav_task, seeded=True)
 
 NAV_BUDGET = 2000

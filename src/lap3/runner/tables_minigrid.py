@@ -1,4 +1,4 @@
-"""The MiniGrid experiments (SPEC 2.2; appendix tables 13, 17, 19), ``lap3 bench NAME``.
+"""The MiniGrid experiments (docs/tasks.md §8; appendix tables 13, 17, 19), ``lap3 bench NAME``.
 
 Trial i plans environment seed i open-loop over the logits of every step with 2000 rollouts and
 executes the best plan; the tables report the mean return (the paper's metric) with the success

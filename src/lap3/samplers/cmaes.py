@@ -146,7 +146,7 @@ class CMAStream:
 
 def warm_start(X: FloatArray, utility: FloatArray, top_k: int, sigma_mult: float,
                sigma_min: float, fallback_sigma: float) -> tuple[FloatArray, float]:
-    """Mean and step size from the leaf's best samples (SPEC 1.4, the authors' warm start).
+    """Mean and step size from the leaf's best samples (docs/algorithm.md §6, the authors' warm start).
 
     mean = the log-weighted recombination of the best <= ``top_k`` samples;
     sigma0 = max(sigma_min, mean per-coordinate std of those samples) * sigma_mult.
@@ -179,7 +179,7 @@ class CMAESSampler:
     - ``persist=False`` (the authors' LaP3 and LaMCTS): every selection starts a fresh CMA-ES
       from :func:`warm_start` and takes its first candidates. A fresh CMA-ES's first generation
       is exactly N(mean, sigma0^2 I), so it is drawn directly instead of constructing a
-      D-dimensional pycma object per sample (SPEC 5). With a region test the draws are
+      D-dimensional pycma object per sample (docs/pitfalls.md §7). With a region test the draws are
       rejection-sampled into the region (LaMCTS).
     - ``persist=True`` (lap3's default): the CMA-ES run started in a leaf is kept and continued
       whenever the walk returns to that leaf; after a rebuild a run follows its best sample into

@@ -1,4 +1,4 @@
-"""TuRBO inside the selected leaf: the alternative inner solver (SPEC 1.4, appendix table 21).
+"""TuRBO inside the selected leaf: the alternative inner solver (appendix F.8, table 21).
 
 TuRBO-1 (Eriksson et al. 2019, "Scalable Global Optimization via Local Bayesian Optimization";
 the inner solver of the original LaMCTS) keeps a trust region, a box of side ``length`` (in unit

@@ -1,1 +1,1 @@
-"""2-D continuous navigation tasks (MazeS3, FourRooms, SelectObj; SPEC 2.1, appendix H.1)."""
+"""2-D continuous navigation tasks (MazeS3, FourRooms, SelectObj; appendix H.1, docs/tasks.md)."""

@@ -1,8 +1,8 @@
-"""Gymnasium interface to the navigation tasks (SPEC 2.1; needs the ``nav`` extra).
+"""Gymnasium interface to the navigation tasks (appendix H.1; needs the ``nav`` extra).
 
 The paper's agent observes top-down images; planners here use :class:`~lap3.envs.nav.sim.NavSim`
 directly, so the observation is the compact vector (x, z, heading, t / T). ``render()`` gives the
-80x60 top-down image of SPEC 2.1. Importing this module registers "lap3/MazeS3-v0",
+80x60 top-down image of docs/tasks.md §6. Importing this module registers "lap3/MazeS3-v0",
 "lap3/FourRooms-v0" and "lap3/SelectObj-v0".
 
 Episode ends: reaching the goal (MazeS3, FourRooms) sets ``terminated``; the time limit T sets
@@ -74,7 +74,7 @@ class NavEnv(gymnasium.Env[FloatArray, FloatArray]):
         return self._obs(), self._info()
 
     def step(self, action: Any) -> tuple[FloatArray, float, bool, bool, dict[str, Any]]:
-        """Apply one action (a0, a1) (SPEC 2.1)."""
+        """Apply one action (a0, a1) (docs/tasks.md §1)."""
         self._state, reward, terminated, truncated, extra = self.sim.step(self._state, action)
         info = self._info()
         info["moved"] = extra["moved"]

@@ -1,4 +1,4 @@
-"""Top-down RGB frames of the navigation tasks and a path plot for people (SPEC 2.1).
+"""Top-down RGB frames of the navigation tasks and a path plot for people (docs/tasks.md §6).
 
 Frames are 80 wide x 60 high: the floor plan +-1 unit, widened to 4:3 around its centre. Column j
 maps to world x and row i to world z, both increasing (row 0 is the smallest z, as in MiniWorld's
@@ -27,7 +27,7 @@ from lap3.envs.nav.layouts import AGENT_RADIUS, NavLayout
 
 FRAME_HEIGHT = 60
 FRAME_WIDTH = 80
-FRAME_EVERY = 20  # SPEC 2.1: frames every 20 steps
+FRAME_EVERY = 20  # docs/tasks.md §6: frames every 20 steps
 VOID_COLOUR = (40, 40, 40)
 FLOOR_COLOUR = (170, 170, 170)
 WALL_COLOUR = (110, 70, 40)
@@ -40,7 +40,7 @@ _BACKGROUNDS: weakref.WeakKeyDictionary[NavLayout, UInt8Array] = weakref.WeakKey
 
 
 def view_box(layout: NavLayout) -> tuple[float, float, float]:
-    """The frame's world window: ``(x_left, z_top, pixels_per_unit)`` (SPEC 2.1: floor +-1, 4:3)."""
+    """The frame's world window: ``(x_left, z_top, pixels_per_unit)`` (docs/tasks.md §6: floor +-1, 4:3)."""
     x0, z0, x1, z1 = (float(v) for v in layout.floor)
     w, h = x1 - x0 + 2.0, z1 - z0 + 2.0
     aspect = FRAME_WIDTH / FRAME_HEIGHT
@@ -132,7 +132,7 @@ def _agent_pixels(layout: NavLayout, positions: FloatArray, headings: FloatArray
 
 def render_frames(layout: NavLayout, positions: FloatArray, headings: FloatArray,
                   alive: NDArray[np.bool_] | None = None) -> UInt8Array:
-    """Render N top-down frames at once (SPEC 2.1 observation).
+    """Render N top-down frames at once (docs/tasks.md §6).
 
     Args:
         layout: The episode geometry.
@@ -176,7 +176,7 @@ def render_frames(layout: NavLayout, positions: FloatArray, headings: FloatArray
 
 
 def frame_times(horizon: int, every: int = FRAME_EVERY) -> NDArray[np.intp]:
-    """Step indices at which frames are taken: 0, every, 2 * every, ... <= horizon (SPEC 2.1)."""
+    """Step indices at which frames are taken: 0, every, 2 * every, ... <= horizon (docs/tasks.md §6)."""
     if horizon < 0 or every < 1:
         raise ValueError(f"frame_times: expected horizon >= 0 and every >= 1, got {horizon}, {every}")
     return np.arange(0, horizon + 1, every, dtype=np.intp)
@@ -184,7 +184,7 @@ def frame_times(horizon: int, every: int = FRAME_EVERY) -> NDArray[np.intp]:
 
 def rollout_frames(layout: NavLayout, positions: FloatArray, headings: FloatArray,
                    alive: NDArray[np.bool_] | None = None, every: int = FRAME_EVERY) -> UInt8Array:
-    """Frames of B rollouts at :func:`frame_times` (SPEC 2.1: every 20 steps, zeros after an end).
+    """Frames of B rollouts at :func:`frame_times` (docs/tasks.md §6: every 20 steps, zeros after an end).
 
     Args:
         layout: The episode geometry.
