@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import time
 from pathlib import Path
 from typing import Any
 
@@ -31,7 +30,7 @@ PAPER = {label: tuple(m for m, _ in PAPER_RETURNS[row]) for label, row in (
     ("lap3-phih", "LaP3-latent Φh"))}
 """The paper's mean returns per label (appendix tables 13, 17, 19)."""
 METHODS = ("lap3", "cem", "cmaes", "random")
-"""Labels: a registered method with its MiniGrid preset (:func:`lap3.tasks.minigrid.method_preset`).
+"""Labels: a registered method with its MiniGrid preset (:mod:`lap3.optimizers.presets`).
 LaP3 suffixes: ``-mean``, ``-nolatent``, ``-phih`` (tables 13, 17, 19), ``-frames`` (partition on the
 raw frames instead of the CNN), ``-norm`` (values normalised by their range, Cp 0.5), ``-cp<c>``
 (Cp); ``-s<sigma>`` sets CEM/CMA-ES's sigma, ``-b<beta>`` iCEM's noise colour; ``-ar`` (any
@@ -46,10 +45,11 @@ AR_RHO = 0.9
 
 def method_options(label: str) -> tuple[str, dict[str, Any], str, float]:
     """(registered method, options, latent of the objective, action correlation) of a label."""
-    from lap3.tasks.minigrid import ABLATIONS, method_preset
+    from lap3.optimizers.presets import preset
+    from lap3.tasks.minigrid import ABLATIONS
 
     base, *mods = label.split("-")
-    opts = method_preset(base)
+    opts = preset("paper", base, "minigrid").method
     latent = "cnn" if base == "lap3" else "none"
     rho = 0.0
     for m in mods:
@@ -78,27 +78,16 @@ def method_options(label: str) -> tuple[str, dict[str, Any], str, float]:
 
 
 def one(task: str, label: str, seed: int, budget: int = BUDGET) -> dict[str, Any]:
-    import lap3
-    from lap3.planning.action_noise import AR1Actions
-    from lap3.tasks.minigrid import MiniGridObjective
+    """One trial: :func:`lap3.planning.episode.run_episode` with the label's options."""
+    from lap3.planning.episode import run_episode
 
     method, opts, latent, rho = method_options(label)
-    obj = MiniGridObjective(task, seed, latent)
-    if method == "icem":
-        opts["horizon"] = obj.horizon  # coloured noise along the episode's time axis
-    basis = AR1Actions(obj.horizon, obj.action_dim, rho)  # identity for rho = 0
-
-    def f(U: Any) -> Any:
-        return obj(basis.to_actions(U))
-
-    t0 = time.perf_counter()
-    res = lap3.maximize(f, obj.space, budget, method=method, seed=seed, vectorized=True,
-                        batch_size=BATCH, **opts)
-    wall = time.perf_counter() - t0
-    out = obj.outcome(basis.to_actions(res.x[None]))
-    return {"task": task, "method": label, "seed": seed, "budget": budget, "success": out["success"],
-            "return": out["return"], "wall": wall}
-
+    if rho > 0:
+        opts["action_corr"] = rho
+    ep = run_episode(task, method, preset=None, budget=budget, seed=seed, options=opts,
+                     task_options={"latent": latent}, batch_size=BATCH)
+    return {"task": task, "method": label, "seed": seed, "budget": budget,
+            "success": ep.metrics["success"], "return": ep.metrics["return"], "wall": ep.wall_s}
 
 def table(rows: list[dict[str, Any]], methods: list[str], tasks: list[str], budget: int = BUDGET) -> None:
     print(f"\nmean return ± s.e. / success % over environment seeds; budget {budget}; "

@@ -46,8 +46,9 @@ def speed() -> None:
     import lap3
     import lap3.optimizers.lap3 as lap3_mod
     from lap3.envs import minigrid_tasks as mt
+    from lap3.optimizers.presets import preset
     from lap3.registry import make_optimizer
-    from lap3.tasks.minigrid import MiniGridObjective, method_preset
+    from lap3.tasks.minigrid import MiniGridObjective
 
     spec = mt.TASKS[TASK]
     logits = np.random.default_rng(0).normal(size=(N, spec.max_steps, 6))
@@ -80,7 +81,7 @@ def speed() -> None:
     obj = MiniGridObjective(TASK, SEED, "cnn")
     obj.rollout = timed("rollouts", obj.rollout)  # type: ignore[method-assign]
     obj.features = timed("latent (CNN)", obj.features)  # type: ignore[method-assign]
-    opt = make_optimizer("lap3", obj.space, seed=SEED, **method_preset("lap3"))
+    opt = make_optimizer("lap3", obj.space, seed=SEED, **preset("paper", "lap3", "minigrid").method)
     opt.rebuild = timed("rebuild (latent, root)", opt.rebuild)  # type: ignore[method-assign]
     sel = lap3_mod.select_leaf
     lap3_mod.select_leaf = timed("tree splits + selection", sel)  # nodes split lazily on the walk
@@ -97,6 +98,6 @@ def speed() -> None:
     obj0 = MiniGridObjective(TASK, SEED, "none")
     t = time.perf_counter()
     lap3.maximize(obj0, obj0.space, N, method="cmaes", seed=SEED, vectorized=True, batch_size=20,
-                  **method_preset("cmaes"))
+                  **preset("paper", "cmaes", "minigrid").method)
     cma = time.perf_counter() - t
     print(f"CMA-ES, same budget and batch, no latent: {cma:.2f} s; LaP3/CMA-ES {total / cma:.2f}x")

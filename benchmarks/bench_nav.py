@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import time
 from pathlib import Path
 from typing import Any
 
@@ -51,15 +50,14 @@ BATCH = 20  # candidates per ask: rollouts are simulated in batches
 
 def method_options(label: str, task: str) -> tuple[str, dict[str, Any], str, float]:
     """(registered method, options, latent of the objective, action correlation) of a label."""
-    from lap3.tasks.nav import method_preset
+    from lap3.optimizers.presets import preset
 
     parts = label.split("-")
     base, mods = parts[0], parts[1:]
     rho = AR_RHO if "ar" in mods else 0.0
     if base == "lap3":
-        preset = "paper" if "paper" in mods else "recommended"
         latent = "positions" if "pos" in mods else "cnn"
-        opts = method_preset("lap3", task, preset)
+        opts = preset("paper" if "paper" in mods else "recommended", "lap3", "nav", task).method
         for m in mods:  # table 7's ablations and table 11's Cp
             if m in ABLATIONS:
                 opts.update(ABLATIONS[m])
@@ -72,7 +70,7 @@ def method_options(label: str, task: str) -> tuple[str, dict[str, Any], str, flo
         if "nolatent" in mods:
             latent = "none"
         return "lap3", opts, latent, rho
-    opts = method_preset(base, task)
+    opts = preset("paper", base, "nav", task).method
     for m in mods:
         if m.startswith("s") and m[1:].replace(".", "").isdigit():
             opts["sigma"] = float(m[1:])
@@ -80,27 +78,16 @@ def method_options(label: str, task: str) -> tuple[str, dict[str, Any], str, flo
 
 
 def one(task: str, label: str, seed: int, budget: int = BUDGET) -> dict[str, Any]:
-    import lap3
-    import lap3.optimizers  # noqa: F401
-    from lap3.planning.action_noise import AR1Actions
-    from lap3.tasks.nav import nav_objective
+    """One trial: :func:`lap3.planning.episode.run_episode` with the label's options."""
+    from lap3.planning.episode import run_episode
 
     method, opts, latent, rho = method_options(label, task)
-    obj, info = nav_objective(task, seed, latent)
-    if method == "icem":
-        opts["horizon"] = info["horizon"]  # coloured noise along the plan's time axis
-    basis = AR1Actions(obj.horizon, obj.action_dim, rho)  # identity for rho = 0
-
-    def f(U: Any) -> Any:
-        return obj(basis.to_actions(U))
-
-    t0 = time.perf_counter()
-    res = lap3.maximize(f, info["space"], budget, method=method, seed=seed, vectorized=True,
-                        batch_size=BATCH, **opts)
-    wall = time.perf_counter() - t0
-    out = obj.outcome(basis.to_actions(res.x[None]))
-    return {"task": task, "method": label, "seed": seed, "budget": budget, "success": out["success"],
-            "return": out["return"], "wall": wall}
+    if rho > 0:
+        opts["action_corr"] = rho
+    ep = run_episode(task, method, preset=None, budget=budget, seed=seed, options=opts,
+                     task_options={"latent": latent}, batch_size=BATCH)
+    return {"task": task, "method": label, "seed": seed, "budget": budget,
+            "success": ep.metrics["success"], "return": ep.metrics["return"], "wall": ep.wall_s}
 
 
 def table(rows: list[dict[str, Any]], methods: list[str], tasks: list[str], budget: int = BUDGET) -> None:
@@ -125,45 +112,41 @@ def table(rows: list[dict[str, Any]], methods: list[str], tasks: list[str], budg
 
 
 def speed() -> None:
-    """One LaP3 MazeS3 trial with its time split by part, and a CMA-ES trial, same rollouts."""
-    import lap3
-    import lap3.optimizers.lap3 as lap3_mod
-    from lap3.registry import make_optimizer
-    from lap3.tasks.nav import method_preset, nav_objective
+    """One LaP3 MazeS3 trial (the paper preset, CNN latent; and the positions latent) with its
+    time split by part, and a CMA-ES trial with the same rollouts, all by run_episode."""
+    from lap3.envs.nav.sim import NavSim
+    from lap3.optimizers import lap3 as lap3_mod
+    from lap3.planning.episode import run_episode
+    from lap3.tasks.nav import NavObjective
 
     parts: dict[str, float] = {}
     totals: dict[str, float] = {}
-
     timed = part_timer(parts)
-
+    patches = [(NavSim, "rollout", "rollouts"), (lap3_mod.LaP3, "rebuild", "tree rebuild"),
+               (lap3_mod.LaP3, "_walk", "tree selection"),
+               (lap3_mod.CMAESSampler, "propose", "sampler"), (lap3_mod.CMAESSampler, "observe", "sampler")]
+    saved = [(cls, name, getattr(cls, name)) for cls, name, _ in patches]
     for latent in ("cnn", "positions"):
         parts.clear()
-        obj, info = nav_objective("MazeS3", 0, latent)
-        obj.rollout = timed("rollouts", obj.rollout)  # type: ignore[method-assign]
-        obj.features = timed("latent (render + CNN)" if latent == "cnn" else "latent (positions)",
-                             obj.features)  # type: ignore[method-assign]
-        opts = method_preset("lap3", "MazeS3", "recommended")
-        opt = make_optimizer("lap3", info["space"], seed=0, **opts)
-        opt.rebuild = timed("tree rebuild", opt.rebuild)  # type: ignore[method-assign]
-        sel = lap3_mod.select_leaf
-        lap3_mod.select_leaf = timed("tree selection", sel)
-        opt.sampler.propose = timed("sampler", opt.sampler.propose)  # type: ignore[method-assign]
-        opt.sampler.observe = timed("sampler", opt.sampler.observe)  # type: ignore[method-assign]
-        t0 = time.perf_counter()
-        res = lap3.maximize(obj, budget=BUDGET, method=opt, vectorized=True, batch_size=BATCH)
-        total = time.perf_counter() - t0
-        lap3_mod.select_leaf = sel
-        print(f"\nLaP3 MazeS3 seed 0, latent {latent}: {total:.2f} s, success "
-              f"{obj.outcome(res.x)['success']:.0f}")
+        for cls, name, label in patches:
+            setattr(cls, name, timed(label, getattr(cls, name)))
+        feat = NavObjective.features
+        NavObjective.features = timed(  # type: ignore[method-assign]
+            "latent (render + CNN)" if latent == "cnn" else "latent (positions)", feat)
+        ep = run_episode("MazeS3", "lap3", preset="paper", budget=BUDGET, seed=0,
+                         task_options={"latent": latent}, batch_size=BATCH)
+        NavObjective.features = feat  # type: ignore[method-assign]
+        for cls, name, orig in saved:
+            setattr(cls, name, orig)
+        total = ep.wall_s
+        print(f"\nLaP3 (paper preset) MazeS3 seed 0, latent {latent}: {total:.2f} s, success "
+              f"{ep.metrics['success']:.0f}")
         for k, v in parts.items():
             print(f"  {k:24s} {v:6.2f} s ({100 * v / total:4.1f}%)")
         print(f"  {'other (ask/tell, glue)':24s} {total - sum(parts.values()):6.2f} s")
         totals[latent] = total
-    obj, info = nav_objective("MazeS3", 0, "none")
-    t0 = time.perf_counter()
-    lap3.maximize(obj, info["space"], BUDGET, method="cmaes", seed=0, vectorized=True,
-                  batch_size=BATCH, sigma=8.0)
-    cma = time.perf_counter() - t0
+    ep = run_episode("MazeS3", "cmaes", preset="paper", budget=BUDGET, seed=0, batch_size=BATCH)
+    cma = ep.wall_s
     print(f"\nCMA-ES MazeS3 seed 0 (same budget and batch, no latent): {cma:.2f} s")
     print(f"ratio LaP3/CMA-ES: cnn latent {totals['cnn'] / cma:.2f}x, "
           f"positions latent {totals['positions'] / cma:.2f}x")

@@ -44,16 +44,11 @@ def one(task: str, method: str, seed: int) -> dict[str, Any]:
         out = {"success": float(info["success"]), "return": float(info["return"])}
         extra = {"rollouts": float(info["rollouts"]), "converged": bool(info["converged"])}
     elif method.startswith("lamcts-param-"):
-        import lap3
-        import lap3.optimizers  # noqa: F401
-        from lap3.tasks.nav import lamcts_preset
-        from lap3.tasks.nav_policy import NavPolicyObjective
+        from lap3.planning.episode import run_episode
 
-        obj = NavPolicyObjective(task, seed, features=method.rsplit("-", 1)[1])
-        res = lap3.maximize(obj, obj.space, BUDGET, method="lamcts", seed=seed, vectorized=True,
-                            batch_size=20, **lamcts_preset(task))
-        o = obj.outcome(res.x)
-        out = {"success": float(o["success"]), "return": float(o["return"])}
+        ep = run_episode(f"{task}-policy", "lamcts", preset="paper", budget=BUDGET, seed=seed,
+                         task_options={"features": method.rsplit("-", 1)[1]}, batch_size=20)
+        out = {"success": ep.metrics["success"], "return": ep.metrics["return"]}
     elif method == "ppo":
         import torch
 

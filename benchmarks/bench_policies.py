@@ -55,10 +55,10 @@ PAIRS = [("diluted-4", "breadth-4"), ("diluted-16", "breadth-16"), ("q8-ucb", "q
 
 def one(case: str, row: str, seed: int) -> dict[str, Any]:
     import lap3
-    from lap3.tasks.synthetic import get_task
+    from lap3.tasks import make_task
 
     fn, dim, budget = CASES[case]
-    task = get_task(fn, dim)
+    task = make_task(fn, dim=dim)
     opts, q = ROWS[row]
     t = time.perf_counter()
     res = lap3.minimize(task, task.space, budget, method="lap3", seed=seed, vectorized=True,

@@ -71,12 +71,12 @@ def run_ngopt(task: Any, budget: int, seed: int, f: Timed) -> float:
 def one(case: str, method: str, seed: int) -> dict[str, Any]:
     import lap3
     import lap3.optimizers  # noqa: F401  (imports outside the timed region)
-    from lap3.tasks import get_task
+    from lap3.tasks import make_task
 
     if method == "ngopt":
         import nevergrad  # noqa: F401
     name, dim, budget, _ = CASES[case]
-    task = get_task(name, dim)
+    task = make_task(name, dim=dim)
     f = Timed(task)
     t0 = time.perf_counter()
     if method == "ngopt":

@@ -1,10 +1,53 @@
 import os
+from collections.abc import Generator
 
 for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_v, "1")
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
+
+# -- LAP3_REQUIRE_EXTRAS=1 (set by `make test`, hence CI): a missing extra fails, never skips --
+# ``pytest.importorskip`` lets a user's partial install skip the tests of an extra it lacks. In
+# CI every extra is installed, so such a skip means a broken install (or a broken import): turn
+# every skip whose reason is importorskip's ("could not import 'X': ..." or a too-old
+# ``__version__``), at collection or in a test, into a failure that names the module.
+REQUIRE_EXTRAS = os.environ.get("LAP3_REQUIRE_EXTRAS", "") not in ("", "0")
+_IMPORTORSKIP_REASONS = ("could not import ", "has __version__ ")
+
+
+def _importorskip_reason(report: pytest.CollectReport | pytest.TestReport) -> str | None:
+    """The reason of a skip raised by ``pytest.importorskip``, else None."""
+    if not report.skipped:
+        return None
+    longrepr = report.longrepr
+    reason = str(longrepr[2]) if isinstance(longrepr, tuple) and len(longrepr) == 3 else str(longrepr)
+    return reason if any(r in reason for r in _IMPORTORSKIP_REASONS) else None
+
+
+def _fail_missing_extra(report: pytest.CollectReport | pytest.TestReport) -> None:
+    reason = _importorskip_reason(report) if REQUIRE_EXTRAS else None
+    if reason is not None:
+        report.outcome = "failed"
+        report.longrepr = (f"{reason}\nLAP3_REQUIRE_EXTRAS is set (make test / CI): a test skipped for "
+                           "a missing module fails; install every extra (pip install -e '.[dev,plots]')")
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_make_collect_report(
+        collector: pytest.Collector) -> Generator[None, pytest.CollectReport, pytest.CollectReport]:
+    report = yield
+    _fail_missing_extra(report)
+    return report
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_makereport(
+        item: pytest.Item, call: pytest.CallInfo[None],
+) -> Generator[None, pytest.TestReport, pytest.TestReport]:
+    report = yield
+    _fail_missing_extra(report)
+    return report
 
 
 def sphere(X: np.ndarray) -> np.ndarray:

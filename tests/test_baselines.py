@@ -11,7 +11,7 @@ import pytest
 import lap3
 from lap3 import Optimizer, Space, make_optimizer
 from lap3.optimizers import CEM, CMAES, VOO
-from lap3.tasks import get_task
+from lap3.tasks import make_task
 
 # Small configurations so generations turn over quickly in short runs.
 SMALL: dict[str, dict[str, Any]] = {
@@ -98,7 +98,7 @@ def test_checkpoint_resume_is_exact(method: str, space: str) -> None:
 
 @pytest.mark.parametrize("method", METHODS)
 def test_beats_random_search_with_half_the_budget(method: str) -> None:
-    task = get_task("ackley", 5)
+    task = make_task("ackley", dim=5)
     seeds = range(5)
 
     def run(m: str, budget: int, seed: int) -> float:

@@ -187,9 +187,9 @@ def test_nav_authors_latent_wired_through_objective() -> None:
     """latent "cnn-authors": pose features from the objective, the re-rendering latent by name."""
     import lap3
     from lap3.latents import is_latent_name
-    from lap3.tasks.nav import nav_objective
+    from lap3.tasks import make_task
 
-    obj, info = nav_objective("MazeS3", 3, "cnn-authors")
+    obj = make_task("MazeS3", 3, latent="cnn-authors")
     assert obj.partition_latent == "nav-cnn-authors:MazeS3:3"
     assert is_latent_name(obj.partition_latent) and not is_latent_name("nope:MazeS3:3")
     rng = np.random.default_rng(0)
@@ -202,6 +202,6 @@ def test_nav_authors_latent_wired_through_objective() -> None:
     ref = lc.AuthorsCNNLatent(seed=3, layout=obj.layout)
     ref.fit(X, poses)
     assert Z.shape == (6, 960) and np.allclose(Z, ref.transform(X, poses))
-    res = lap3.maximize(obj, info["space"], 60, method="lap3", seed=0, vectorized=True, batch_size=20,
+    res = lap3.maximize(obj, obj.space, 60, method="lap3", seed=0, vectorized=True, batch_size=20,
                         n_init=20, leaf_size=8, repartition_every=20, latent=obj.partition_latent)
     assert res.nfev == 60 and np.isfinite(res.fun)

@@ -71,10 +71,12 @@ def test_path_follows_the_executed_plan() -> None:
 def test_phih_ablation_runs_on_a_minigrid_task_and_repeats() -> None:
     """Table 19's LaP3 -latent Φh: CMA-ES in a RealNVP latent over the 1080 logits."""
     import lap3
-    from lap3.tasks.minigrid import ABLATIONS, MiniGridObjective, method_preset
+    from lap3.optimizers.presets import preset
+    from lap3.tasks.minigrid import ABLATIONS, MiniGridObjective
 
     obj = MiniGridObjective("DoorKey-6x6", seed=2)
-    opts = {**method_preset("lap3"), **ABLATIONS["phih"], "n_init": 20, "repartition_every": 20}
+    opts = {**preset("paper", "lap3", "minigrid").method, **ABLATIONS["phih"], "n_init": 20,
+            "repartition_every": 20}
     runs = [lap3.maximize(obj, obj.space, 120, method="lap3", seed=0, vectorized=True,
                           batch_size=20, **opts) for _ in range(2)]
     assert runs[0].nfev == 120 and np.array_equal(runs[0].x, runs[1].x)

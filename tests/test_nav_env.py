@@ -1,4 +1,4 @@
-"""Navigation tasks: layouts, simulation rules, batched rollouts, Gymnasium API (SPEC 2.1)."""
+"""Navigation tasks: layouts, simulation rules, batched rollouts, Gymnasium API (docs/tasks.md §1-§5)."""
 
 from __future__ import annotations
 
@@ -313,10 +313,9 @@ def test_state_is_immutable() -> None:
 
 
 # ------------------------------------------------------------------------------------------ gym
-gymnasium = pytest.importorskip("gymnasium")
-
-
+# gymnasium is an optional extra (``nav``): only the gym tests skip without it, not the module.
 def test_gym_env_api() -> None:
+    pytest.importorskip("gymnasium")
     from lap3.envs.nav.gym_env import NavEnv
 
     env = NavEnv("MazeS3")
@@ -349,6 +348,7 @@ def test_gym_env_api() -> None:
 
 
 def test_gym_make_registered() -> None:
+    gymnasium = pytest.importorskip("gymnasium")
     import lap3.envs.nav.gym_env  # noqa: F401
 
     for task in TASKS:
@@ -360,7 +360,7 @@ def test_gym_make_registered() -> None:
 
 
 def test_gym_render() -> None:
-    pytest.importorskip("lap3.envs.nav.render")
+    pytest.importorskip("gymnasium")
     from lap3.envs.nav.gym_env import NavEnv
 
     env = NavEnv("FourRooms", render_mode="rgb_array")

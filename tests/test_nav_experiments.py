@@ -1,7 +1,4 @@
-"""Navigation planning end to end: the objective, nav-small through the runner, ``lap3 plan``.
-
-Skipped until the navigation simulator, renderer and CNN featurizer are importable.
-"""
+"""Navigation planning end to end: the objective, nav-small through the runner, ``lap3 plan``."""
 
 from __future__ import annotations
 
@@ -10,31 +7,32 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("lap3.envs.nav.sim")
-pytest.importorskip("lap3.envs.nav.render")
-pytest.importorskip("lap3.latents.nav_cnn")
-
-from lap3.cli import main  # noqa: E402
-from lap3.runner import ResultStore, format_table, get_experiment, run_experiment  # noqa: E402
-from lap3.tasks.nav import NavObjective, method_preset, nav_objective  # noqa: E402
+import lap3.envs.nav.render  # noqa: F401  (lap3's own modules: an import error fails, never skips)
+import lap3.envs.nav.sim  # noqa: F401
+import lap3.latents.nav_cnn  # noqa: F401
+from lap3.cli import main
+from lap3.optimizers.presets import preset
+from lap3.runner import ResultStore, format_table, get_experiment, run_experiment
+from lap3.tasks import make_task
+from lap3.tasks.nav import NavObjective
 
 
 @pytest.mark.parametrize(("task", "horizon"), [("MazeS3", 216), ("FourRooms", 250),
                                                ("SelectObj", 200)])
 def test_objective_shapes_and_latents(task: str, horizon: int) -> None:
-    obj, info = nav_objective(task, 3)
-    assert info["horizon"] == obj.horizon == horizon and info["dim"] == 2 * horizon
-    assert info["space"].sigma0 == 8.0 and not info["space"].bounded
+    obj = make_task(task, 3)
+    assert obj.horizon == horizon and obj.dim == 2 * horizon
+    assert obj.space.sigma0 == 8.0 and not obj.space.bounded
     X = np.random.default_rng(0).normal(0.0, 8.0, size=(5, 2 * horizon))
     returns, feats = obj(X)
     assert returns.shape == (5,) and feats is not None and feats.shape == (5, 960)
-    again, feats2 = nav_objective(task, 3)[0](X)
+    again, feats2 = make_task(task, 3)(X)
     assert np.array_equal(returns, again) and np.array_equal(feats, feats2)
     one, f1 = obj(X[2:3])  # per-sample features: independent of the batch
     assert np.isclose(one[0], returns[2]) and np.allclose(f1[0], feats[2], atol=1e-4)
-    pos_ret, pos_f = nav_objective(task, 3, latent="positions")[0](X)
+    pos_ret, pos_f = make_task(task, 3, latent="positions")(X)
     assert np.array_equal(pos_ret, returns) and pos_f is not None and pos_f.shape[0] == 5
-    none_ret, none_f = nav_objective(task, 3, latent="none")[0](X)
+    none_ret, none_f = make_task(task, 3, latent="none")(X)
     assert np.array_equal(none_ret, returns) and none_f is None
     out = obj.outcome(X[0])
     assert out["success"] in (0.0, 1.0) and np.isclose(out["return"], returns[0])
@@ -47,10 +45,11 @@ def test_bad_task_and_latent() -> None:
         NavObjective("Nope", 0)
     with pytest.raises(ValueError, match="latent"):
         NavObjective("MazeS3", 0, latent="pixels")
-    assert method_preset("lap3", "SelectObj")["cp"] == 4.0
-    rec = method_preset("lap3", "MazeS3", "recommended")
-    assert rec["persist"] is False and rec["normalize"] is True
-    assert method_preset("cem", "MazeS3") == {"sigma": 8.0}
+    assert preset("paper", "lap3", "nav", "SelectObj").method["cp"] == 4.0
+    rec = preset("recommended", "lap3", "nav", "MazeS3")
+    assert rec.method["persist"] is False and rec.method["normalize"] is True
+    assert rec.planner == {"action_corr": 0.9} and rec.task == {"success": "strict"}
+    assert preset("paper", "cem", "nav", "MazeS3").method == {"sigma": 8.0}
 
 
 def test_nav_small_through_the_runner(tmp_path: Path) -> None:

@@ -11,8 +11,8 @@ import lap3
 from lap3.envs.nav.render import background, render_frames
 from lap3.envs.nav.sim import NavSim
 from lap3.latents.nav_cnn import CNNFeaturizer, cnn_output_shape
-from lap3.tasks.nav import lamcts_preset
-from lap3.tasks.nav_policy import POLICY_SIGMA, NavPolicyObjective, nav_policy_objective, nav_transition
+from lap3.optimizers.presets import lamcts_options
+from lap3.tasks.nav_policy import POLICY_SIGMA, NavPolicyObjective, nav_transition
 
 TASKS = ("MazeS3", "FourRooms", "SelectObj")
 
@@ -107,7 +107,7 @@ def test_nav_transition_is_the_simulators_rule() -> None:
 
 @pytest.mark.parametrize("task", TASKS)
 def test_feature_sizes(task: str) -> None:
-    st, _ = nav_policy_objective(task, 1, "state")
+    st = NavPolicyObjective(task, 1, "state")
     assert st.n_features == 4 and st.dim == 10 and st.space.dim == 10 and st.space.sigma0 == POLICY_SIGMA
     cnn = NavPolicyObjective(task, 1, "cnn")
     bg = background(cnn.layout)
@@ -177,7 +177,7 @@ def test_bad_input_raises() -> None:
 def test_lamcts_parameter_short_run() -> None:
     obj = NavPolicyObjective("SelectObj", 0, "state")
     res = lap3.maximize(obj, obj.space, 60, method="lamcts", seed=0, vectorized=True, batch_size=20,
-                        **lamcts_preset("SelectObj"))
+                        **lamcts_options("nav", "SelectObj"))
     assert res.nfev == 60 and res.x.shape == (obj.dim,)
     assert obj.outcome(res.x)["return"] == pytest.approx(res.fun)
 
@@ -185,16 +185,15 @@ def test_lamcts_parameter_short_run() -> None:
 def test_policy_search_task_runs_as_a_planning_trial() -> None:
     """Table 10's cells: policy weights searched through the runner's planning-trial path."""
     from lap3.runner.execute import Job, run_trial
-    from lap3.runner.experiments import Setting, make_objective
+    from lap3.runner.experiments import Setting
+    from lap3.tasks import make_task
     from lap3.tasks.nav_policy import PolicySearchTask
 
-    task = make_objective("SelectObj-policy", seed=1, features="state")
+    task = make_task("SelectObj-policy", seed=1, features="state")
     assert isinstance(task, PolicySearchTask) and task.horizon == task.objective.dim == 10
     s = Setting("SelectObj-policy", (("features", "state"),), "random", (), 40, "RS-parameter", "SelectObj")
     out = run_trial(Job(s, 1))
     assert out.nfev == 40 and set(out.metrics) >= {"success", "return"}
     assert out.metrics == run_trial(Job(s, 1)).metrics  # deterministic
-    from lap3.tasks.nav_policy import make_policy_task
-
     with pytest.raises(ValueError, match="policy"):
-        make_policy_task("SelectObj")
+        PolicySearchTask.from_name("SelectObj")

@@ -15,7 +15,6 @@ from lap3.runner import (
     ResultStore,
     Setting,
     format_table,
-    make_objective,
     register_experiment,
     register_task_family,
     run_experiment,
@@ -25,6 +24,7 @@ from lap3.runner import (
 )
 from lap3.runner.execute import Job, PlanningTask, run_trial
 from lap3.space import Space
+from lap3.tasks import make_task
 
 
 class PointMassTask:
@@ -77,9 +77,9 @@ POINT = register_experiment(Experiment(
 
 
 def test_seeded_family_and_protocol() -> None:
-    a, b = make_objective("pointmass", seed=1), make_objective("pointmass", seed=2)
+    a, b = make_task("pointmass", seed=1), make_task("pointmass", seed=2)
     assert isinstance(a, PlanningTask) and not np.array_equal(a.target, b.target)  # type: ignore[attr-defined]
-    assert make_objective("pointmass").seed == 0  # type: ignore[attr-defined]
+    assert make_task("pointmass").seed == 0  # type: ignore[attr-defined]
 
 
 def test_planning_trial_metrics() -> None:
@@ -136,13 +136,13 @@ def test_store_upgrades_version_1(tmp_path: Path) -> None:
 
 
 def test_unavailable_family_is_named() -> None:
-    def names() -> list[str]:
-        raise ImportError("No module named 'fancy'")
+    def names() -> list[str]:  # a family whose third-party extra is missing
+        raise ModuleNotFoundError("No module named 'minigrid'", name="minigrid")
 
     register_task_family("test-missing", names, make_point)
     try:
         with pytest.raises(ValueError, match=r"unavailable task families: test-missing"):
-            make_objective("nope-task")
+            make_task("nope-task")
     finally:
         from lap3.runner.experiments import TASK_FAMILIES
 

@@ -19,7 +19,6 @@ from lap3.runner import (
     available_experiments,
     format_table,
     get_experiment,
-    make_objective,
     register_experiment,
     register_task_family,
     run_experiment,
@@ -32,6 +31,7 @@ from lap3.runner.experiments import grid
 from lap3.runner.report import MissingDependencyError
 from lap3.runner.store import decode_trace, encode_trace
 from lap3.space import Space
+from lap3.tasks import make_task
 
 
 # -- a tiny task family and experiment (module level: spawned workers re-import this module) --
@@ -111,7 +111,7 @@ def test_unknown_names_raise_with_choices() -> None:
     with pytest.raises(ValueError, match="unknown experiment 'nope'.*synthetic"):
         get_experiment("nope")
     with pytest.raises(ValueError, match="unknown task 'nope'.*ackley"):
-        make_objective("nope", dim=2)
+        make_task("nope", dim=2)
     with pytest.raises(ValueError, match="methods: 'nope' not in experiment"):
         TOY.select(methods=["nope"])
 
@@ -131,8 +131,8 @@ def test_select_and_setting_keys() -> None:
         Setting("toy", (), "random", (), 0, "r", "c")
 
 
-def test_make_objective_synthetic() -> None:
-    task = make_objective("ackley", dim=5)
+def test_make_task_synthetic() -> None:
+    task = make_task("ackley", dim=5)
     assert task.space.dim == 5 and task.optimum == 0.0
     assert task(np.zeros((3, 5))).shape == (3,)
 

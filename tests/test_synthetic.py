@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import lap3
-from lap3.tasks import SyntheticTask, available_tasks, get_task
-from lap3.tasks.synthetic import ackley, levy, rastrigin, rosenbrock
+from lap3.tasks import make_task
+from lap3.tasks.synthetic import SyntheticTask, ackley, available_tasks, levy, rastrigin, rosenbrock
 
 
 def naive_ackley(x: list[float]) -> float:
@@ -49,7 +49,7 @@ def test_available_tasks() -> None:
 @pytest.mark.parametrize("name", sorted(NAIVE))
 @pytest.mark.parametrize("dim", [2, 5, 20, 100])
 def test_zero_at_optimum(name: str, dim: int) -> None:
-    task = get_task(name, dim)
+    task = make_task(name, dim=dim)
     assert task.optimum == 0.0
     assert abs(float(task(task.optimum_x))) < 1e-12
     assert task.space.bounded
@@ -61,20 +61,20 @@ def test_zero_at_optimum(name: str, dim: int) -> None:
 
 def test_known_values() -> None:
     # Hand-computed: Ackley at (1, ..., 1) = 20 - 20 exp(-0.2) since cos(2 pi) = 1.
-    assert float(get_task("ackley", 7)(np.ones(7))) == pytest.approx(20 - 20 * math.exp(-0.2))
+    assert float(make_task("ackley", dim=7)(np.ones(7))) == pytest.approx(20 - 20 * math.exp(-0.2))
     # Rastrigin at (1, 1): 20 + 2 * (1 - 10) = 2.
-    assert float(get_task("rastrigin", 2)(np.ones(2))) == pytest.approx(2.0)
+    assert float(make_task("rastrigin", dim=2)(np.ones(2))) == pytest.approx(2.0)
     # Rosenbrock at the origin: d - 1.
-    assert float(get_task("rosenbrock", 6)(np.zeros(6))) == pytest.approx(5.0)
+    assert float(make_task("rosenbrock", dim=6)(np.zeros(6))) == pytest.approx(5.0)
     # Levy at x = -3 (w = 0): sin^2(0) + (d-1) (1 + 10 sin^2(1)) + 1 * (1 + 0).
     expected = 2 * (1 + 10 * math.sin(1.0) ** 2) + 1.0
-    assert float(get_task("levy", 3)(np.full(3, -3.0))) == pytest.approx(expected)
+    assert float(make_task("levy", dim=3)(np.full(3, -3.0))) == pytest.approx(expected)
 
 
 @pytest.mark.parametrize("name", sorted(NAIVE))
 @pytest.mark.parametrize("dim", [2, 3, 10])
 def test_matches_naive_loop_and_rows(name: str, dim: int) -> None:
-    task = get_task(name, dim)
+    task = make_task(name, dim=dim)
     rng = np.random.default_rng(dim)
     X = task.space.sample_uniform(rng, 25)
     batch = task(X)
@@ -89,7 +89,7 @@ def test_matches_naive_loop_and_rows(name: str, dim: int) -> None:
 
 
 def test_levy_and_ackley_in_one_dimension() -> None:
-    assert float(get_task("levy", 1)(np.array([1.0]))) == pytest.approx(0.0, abs=1e-30)
+    assert float(make_task("levy", dim=1)(np.array([1.0]))) == pytest.approx(0.0, abs=1e-30)
     x = np.array([[0.3], [-2.0]])
     np.testing.assert_allclose(levy(x), [naive_levy([0.3]), naive_levy([-2.0])])
     np.testing.assert_allclose(ackley(x), [naive_ackley([0.3]), naive_ackley([-2.0])])
@@ -98,7 +98,7 @@ def test_levy_and_ackley_in_one_dimension() -> None:
 
 
 def test_lists_are_accepted() -> None:
-    task = get_task("rastrigin", 2)
+    task = make_task("rastrigin", dim=2)
     expected = task(np.array([[0, 0], [1, 1.0]]))
     np.testing.assert_array_equal(task([[0.0, 0.0], [1.0, 1.0]]), expected)
 
@@ -108,35 +108,35 @@ def test_lists_are_accepted() -> None:
 )
 def test_bad_shapes(bad: object) -> None:
     with pytest.raises(ValueError, match="X"):
-        get_task("ackley", 2)(bad)  # type: ignore[arg-type]
+        make_task("ackley", dim=2)(bad)  # type: ignore[arg-type]
 
 
-def test_get_task_errors() -> None:
+def test_make_task_errors() -> None:
     with pytest.raises(ValueError, match="ackley, levy, rastrigin, rosenbrock"):
-        get_task("sphere", 3)
+        make_task("sphere", dim=3)
     with pytest.raises(ValueError, match="dim"):
-        get_task("rosenbrock", 1)
+        make_task("rosenbrock", dim=1)
     with pytest.raises(ValueError, match="dim"):
-        get_task("ackley", 0)
+        make_task("ackley", dim=0)
     with pytest.raises(ValueError, match="dim"):
-        get_task("levy", 2.5)  # type: ignore[arg-type]
+        make_task("levy", dim=2.5)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="name"):
-        get_task(3, 3)  # type: ignore[arg-type]
+        make_task(3, dim=3)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="bounds"):
         SyntheticTask("ackley", 2, 1.0, -1.0)
-    assert get_task("Ackley", 2).name == "ackley"
+    assert make_task("Ackley", dim=2).name == "ackley"
 
 
 def test_frozen_and_regret() -> None:
-    task = get_task("levy", 4)
+    task = make_task("levy", dim=4)
     with pytest.raises(dataclasses.FrozenInstanceError):
         task.dim = 5  # type: ignore[misc]
     np.testing.assert_array_equal(task.regret([1.0, 2.0]), [1.0, 2.0])
-    assert task == get_task("levy", 4)
+    assert task == make_task("levy", dim=4)
 
 
 def test_usable_with_minimize() -> None:
-    task = get_task("ackley", 3)
+    task = make_task("ackley", dim=3)
     a = lap3.minimize(task, task.space, budget=30, method="random", seed=0)
     b = lap3.minimize(task, task.space, budget=30, method="random", seed=0, vectorized=True)
     assert a.fun == b.fun

@@ -22,11 +22,24 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from lap3._checks import as_numbers, is_int
 from lap3.registry import get_optimizer_class
 from lap3.space import FloatArray, Space, check_points
 from lap3.store import SampleStore
 
 STATE_VERSION = 1
+
+MAX_REPLAY_PENDING = 1_000_000
+"""Most asked-but-untold points a checkpoint may leave at any point of its event log (the
+replay would otherwise let an edited log ask for terabytes)."""
+
+_STATE_KEYS = frozenset({"version", "method", "config", "space", "entropy", "events", "X",
+                         "values", "features"})
+
+_MATCH_RTOL = 1e-6
+"""Relative tolerance of matching a told row to a pending asked point (float32 rounds at 6e-8)."""
+_MATCH_ATOL = 1e-9
+"""Absolute part of that tolerance, as a fraction of the space's width per coordinate."""
 
 IntArray = NDArray[np.intp]
 
@@ -122,48 +135,107 @@ class Optimizer(ABC):
         self._log_events.append(["a", n])
         return X.copy()
 
-    def tell(self, X: ArrayLike, values: ArrayLike, features: ArrayLike | None = None) -> None:
-        """Report the values (to be minimised) of a batch of points.
-
-        Args:
-            X: Points, shape (m, D) (or (D,) for one point). Usually rows returned by
-                :meth:`ask`; other points are accepted and stored as extra data.
-            values: Shape (m,). NaN and +inf rank worst, -inf best.
-            features: Optional per-sample features, shape (m, ...), consumed by latent maps.
+    def check_tell(self, X: ArrayLike, values: ArrayLike, features: ArrayLike | None = None,
+                   ) -> tuple[FloatArray, FloatArray, FloatArray | None]:
+        """Validate what :meth:`tell` would take, changing nothing; returns (X, values, features)
+        as float arrays of shapes (m, D), (m,), (m, F) or None.
 
         Raises:
-            ValueError: on wrong shapes or NaN features.
+            ValueError: on wrong shapes, NaN/inf coordinates or features, or features that do
+                not match earlier batches (present in some and not others, another width).
+            TypeError: on values or features that are not real numbers (None, complex, text).
         """
         Xa = check_points(X, self.dim)
         m = Xa.shape[0]
-        v = np.asarray(values, dtype=float)
+        v = as_numbers(values, "values")
         if v.ndim == 0 and m == 1:
             v = v.reshape(1)
         if v.shape != (m,):
             raise ValueError(f"values: expected shape ({m},) for {m} points, got {np.shape(values)}")
         F: FloatArray | None = None
         if features is not None:
-            F = np.asarray(features, dtype=float)
+            F = as_numbers(features, "features")
             if F.ndim == 0 or F.shape[0] != m:
                 raise ValueError(f"features: expected a leading dimension of {m}, got {F.shape}")
             F = F.reshape(m, -1)
             if not np.all(np.isfinite(F)):
                 raise ValueError("features: contains NaN or inf")
-        tickets = np.empty(m, dtype=np.intp)
-        for i, row in enumerate(Xa):
-            q = self._pending.get(row.tobytes())
-            if q:
-                tickets[i] = q.popleft()
-                if not q:
-                    del self._pending[row.tobytes()]
-            else:
-                tickets[i] = -1
-        indices = self.store.add(Xa, v, F)
+        if m:
+            self.store.check_features(F)
+        return Xa, v, F
+
+    def tell(self, X: ArrayLike, values: ArrayLike, features: ArrayLike | None = None) -> None:
+        """Report the values (to be minimised) of a batch of points.
+
+        A told row is matched to a pending asked point by its exact bytes, or else to the
+        nearest pending point within a float32-rounding tolerance (per coordinate
+        ``1e-6 * |x| + 1e-9 * width``), so that points sent through float32 (a GPU simulator,
+        a JSON or CSV round trip) still count as asked and the optimiser keeps learning.
+
+        Args:
+            X: Points, shape (m, D) (or (D,) for one point). Usually rows returned by
+                :meth:`ask`; other points are accepted and stored as extra data.
+            values: Shape (m,), real numbers. NaN and +inf rank worst, -inf best.
+            features: Optional per-sample features, shape (m, ...), consumed by latent maps.
+
+        An empty batch (m = 0) is a no-op (and is not logged in the checkpoint).
+
+        Raises:
+            ValueError: on wrong shapes, NaN features or features inconsistent with earlier
+                batches (see :meth:`check_tell`).
+            TypeError: on values that are not real numbers (None, complex, text).
+        """
+        Xa, v, F = self.check_tell(X, values, features)
+        m = Xa.shape[0]
+        if m == 0:
+            return
+        indices = self.store.add(Xa, v, F)  # validated: cannot fail half-way
+        tickets = self._match_tickets(Xa)
         self._log_events.append(["t", m])
         self._log_X.append(Xa.copy())
         self._log_v.append(v.copy())
         self._log_F.append(None if F is None else F.copy())
         self._tell(Xa, self.store.rank_safe_batch(v), F, tickets, indices)
+
+    def _match_tickets(self, Xa: FloatArray) -> IntArray:
+        """Ticket of each told row (-1: not asked); pending asks are consumed.
+
+        Exact matches first (every row), then each remaining row, in order, takes the nearest
+        pending point within tolerance (ties: the earliest pending key). Both passes depend
+        only on the pending asks and the told rows, so a replayed log matches identically.
+        """
+        m = Xa.shape[0]
+        tickets = np.full(m, -1, dtype=np.intp)
+        rest: list[int] = []
+        for i, row in enumerate(Xa):
+            key = row.tobytes()
+            q = self._pending.get(key)
+            if q:
+                tickets[i] = q.popleft()
+                if not q:
+                    del self._pending[key]
+            else:
+                rest.append(i)
+        if not rest or not self._pending:
+            return tickets
+        keys = list(self._pending)
+        K = np.frombuffer(b"".join(keys), dtype=np.float64).reshape(len(keys), self.dim)
+        left = np.array([len(self._pending[k]) for k in keys])
+        atol = _MATCH_ATOL * self.space.width
+        for i in rest:
+            row = Xa[i]
+            tol = _MATCH_RTOL * np.maximum(np.abs(K), np.abs(row)) + atol
+            d = np.max(np.abs(K - row) / tol, axis=1)
+            d[left == 0] = np.inf
+            j = int(np.argmin(d))
+            if not d[j] <= 1.0:
+                continue
+            q = self._pending[keys[j]]
+            tickets[i] = q.popleft()
+            left[j] -= 1
+            if not q:
+                del self._pending[keys[j]]
+        return tickets
 
     @property
     def batch_hint(self) -> int:
@@ -213,47 +285,132 @@ class Optimizer(ABC):
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore a checkpoint from :meth:`state_dict` into this optimiser.
 
+        A checkpoint is untrusted input: everything is checked before the replay starts (keys,
+        version, method, space, configuration, entropy, that the events are ``["a", k]`` /
+        ``["t", k]`` with positive integer counts whose tells add up to the logged rows, that
+        the outstanding asks never exceed :data:`MAX_REPLAY_PENDING` points, finite points and
+        features). If the replay still fails, the optimiser is left as it was.
+
         Raises:
-            ValueError: if the checkpoint is of another version, method, space or configuration.
+            ValueError: if the checkpoint is malformed, or of another version, method, space or
+                configuration.
         """
-        if int(state.get("version", -1)) != STATE_VERSION:
-            raise ValueError(f"state: unsupported checkpoint version {state.get('version')!r}")
-        if state.get("method") != self.name:
-            raise ValueError(f"state: checkpoint is for method {state.get('method')!r}, not {self.name!r}")
+        X, v, F, events, entropy = self._check_state(state)
+        saved = dict(self.__dict__)
+        self._entropy = entropy
+        i = -1
+        try:
+            self._reset()
+            pos = 0
+            for i, (kind, k) in enumerate(events):  # noqa: B007 (i names the failing event)
+                if kind == "a":
+                    self.ask(k)
+                else:
+                    self.tell(X[pos : pos + k], v[pos : pos + k],
+                              None if F is None else F[pos : pos + k])
+                    pos += k
+        except Exception as exc:
+            self.__dict__.clear()
+            self.__dict__.update(saved)
+            where = f"event {i} {list(events[i])}" if i >= 0 else "the reset"
+            raise ValueError(f"state: replaying {where} failed: {exc}") from exc
+
+    def _check_state(self, state: Any) -> tuple[FloatArray, FloatArray, FloatArray | None,
+                                                 list[tuple[str, int]], int]:
+        """Validate a checkpoint for :meth:`load_state_dict`; returns its parsed parts."""
+        if not isinstance(state, dict):
+            raise ValueError(f"state: expected a dict from state_dict(), got {type(state).__name__}")
+        missing = sorted(_STATE_KEYS - {"features"} - set(state))
+        extra = sorted(str(k) for k in set(state) - _STATE_KEYS)
+        if missing or extra:
+            raise ValueError(f"state: not a lap3 checkpoint (missing keys {missing}, unknown keys "
+                             f"{extra})")
+        version = state["version"]
+        if not is_int(version) or version != STATE_VERSION:
+            raise ValueError(f"state: unsupported checkpoint version {version!r} (this lap3 reads "
+                             f"version {STATE_VERSION})")
+        if state["method"] != self.name:
+            raise ValueError(f"state: checkpoint is for method {state['method']!r}, not {self.name!r}")
         if Space.from_dict(state["space"]) != self.space:
             raise ValueError("state: checkpoint was made for another search space")
+        cfg = state["config"]
+        if not isinstance(cfg, dict):
+            raise ValueError(f"state: config must be a dict, got {type(cfg).__name__}")
         # Fields added after a checkpoint was written take their defaults (the old behaviour).
-        unknown = set(state["config"]) - {f.name for f in dataclasses.fields(self.Config)}
+        unknown = set(cfg) - {f.name for f in dataclasses.fields(self.Config)}
         if unknown:
-            raise ValueError(f"state: checkpoint has unknown option(s) {', '.join(sorted(unknown))}")
-        if config_to_dict(config_from_dict(type(self), state["config"])) != config_to_dict(self.config):
+            raise ValueError(f"state: checkpoint has unknown option(s) {', '.join(sorted(map(str, unknown)))}")
+        try:
+            loaded = config_to_dict(config_from_dict(type(self), cfg))
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"state: config: {exc}") from exc
+        if loaded != config_to_dict(self.config):
             raise ValueError("state: checkpoint was made with another configuration")
-        self._entropy = int(state["entropy"])
-        self._reset()
-        X = np.asarray(state["X"], dtype=float).reshape(-1, self.dim)
-        v = np.asarray(state["values"], dtype=float)
-        F = None if state.get("features") is None else np.asarray(state["features"], dtype=float)
-        pos = 0
-        fpos = 0
-        for kind, k in state["events"]:
+        try:
+            entropy = int(state["entropy"]) if isinstance(state["entropy"], str) else state["entropy"]
+        except ValueError as exc:
+            raise ValueError(f"state: entropy must be a non-negative integer, got {state['entropy']!r}") from exc
+        if not is_int(entropy) or entropy < 0:
+            raise ValueError(f"state: entropy must be a non-negative integer, got {state['entropy']!r}")
+        events = state["events"]
+        if not isinstance(events, list | tuple):
+            raise ValueError(f"state: events must be a list, got {type(events).__name__}")
+        parsed: list[tuple[str, int]] = []
+        asked = told = 0
+        for i, e in enumerate(events):
+            if (not isinstance(e, list | tuple) or len(e) != 2 or e[0] not in ("a", "t")
+                    or not is_int(e[1]) or e[1] < 1):
+                raise ValueError(f"state: event {i} must be ['a', k] or ['t', k] with an integer "
+                                 f"k >= 1, got {e!r}")
+            kind, k = str(e[0]), int(e[1])
             if kind == "a":
-                self.ask(int(k))
-            elif kind == "t":
-                k = int(k)
-                f = None
-                if F is not None:
-                    f = F[fpos : fpos + k]
-                    fpos += k
-                self.tell(X[pos : pos + k], v[pos : pos + k], f)
-                pos += k
+                asked += k
+                if asked - told > MAX_REPLAY_PENDING or (asked - told) * self.dim > 100 * MAX_REPLAY_PENDING:
+                    raise ValueError(f"state: event {i} asks for {k} points, leaving {asked - told} "
+                                     f"asked points untold; a checkpoint may hold at most "
+                                     f"{MAX_REPLAY_PENDING} (and {100 * MAX_REPLAY_PENDING} coordinates)")
             else:
-                raise ValueError(f"state: unknown event {kind!r}")
+                told += k
+            parsed.append((kind, k))
+        try:
+            X = as_numbers(state["X"], "X")
+            v = as_numbers(state["values"], "values")
+            F = None if state.get("features") is None else as_numbers(state["features"], "features")
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"state: {exc}") from exc
+        if X.size == 0 and X.ndim <= 2:
+            X = X.reshape(0, self.dim)
+        if X.shape != (told, self.dim):
+            raise ValueError(f"state: X must have shape ({told}, {self.dim}) (the told rows of the "
+                             f"events), got {X.shape}")
+        if v.shape != (told,):
+            raise ValueError(f"state: values must have shape ({told},), got {v.shape}")
+        if not np.all(np.isfinite(X)):
+            raise ValueError("state: X contains NaN or inf (tell never stores such points)")
+        if F is not None:
+            if F.ndim != 2 or F.shape[0] != told:
+                raise ValueError(f"state: features must have shape ({told}, F), got {F.shape}")
+            if not np.all(np.isfinite(F)):
+                raise ValueError("state: features contain NaN or inf (tell refuses them)")
+        return X, v, F, parsed, int(entropy)
 
     @classmethod
     def from_state_dict(cls, state: dict[str, Any]) -> Optimizer:
-        """Build the optimiser a checkpoint describes (any registered method)."""
+        """Build the optimiser a checkpoint describes (any registered method).
+
+        Raises:
+            ValueError: if the checkpoint is malformed (see :meth:`load_state_dict`).
+        """
+        if not isinstance(state, dict) or not isinstance(state.get("method"), str):
+            raise ValueError("state: not a lap3 checkpoint (expected a dict with a 'method' name)")
+        if not isinstance(state.get("config"), dict):
+            raise ValueError("state: config must be a dict")
         klass = get_optimizer_class(state["method"])
-        opt = klass(Space.from_dict(state["space"]), config=config_from_dict(klass, state["config"]))
+        try:
+            config = config_from_dict(klass, state["config"])
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"state: config: {exc}") from exc
+        opt = klass(Space.from_dict(state.get("space")), config=config)
         opt.load_state_dict(state)
         return opt
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -37,13 +38,32 @@ def load_checkpoint(path: str | os.PathLike[str]) -> Optimizer:
     """Rebuild the optimiser saved by :func:`save_checkpoint` (resumes bit for bit).
 
     Raises:
-        ValueError: if the file is not a lap3 checkpoint.
+        ValueError: naming the file, if it is not a readable lap3 checkpoint (missing, empty,
+            truncated, another format, unknown entries, or a state that
+            :meth:`~lap3.Optimizer.load_state_dict` refuses).
     """
     try:
-        with np.load(path, allow_pickle=False) as data:
-            meta: dict[str, Any] = json.loads(str(data["meta"]))
+        loaded = np.load(path, allow_pickle=False)
+        if not isinstance(loaded, np.lib.npyio.NpzFile):
+            raise ValueError("not an .npz archive")
+        with loaded as data:
+            extra = sorted(set(data.files) - {"meta", *_ARRAYS})
+            if extra or "meta" not in data.files:
+                raise ValueError(f"unexpected entries {extra}" if extra else "no 'meta' entry")
+            meta = json.loads(str(data["meta"]))
+            if not isinstance(meta, dict):
+                raise ValueError("'meta' is not a JSON object")
+            if set(meta) & set(_ARRAYS):
+                raise ValueError(f"'meta' holds array entries {sorted(set(meta) & set(_ARRAYS))}")
             for k in _ARRAYS:
                 meta[k] = data[k] if k in data.files else None
-    except (OSError, KeyError, ValueError) as exc:  # json errors are ValueErrors too
-        raise ValueError(f"checkpoint: {path} is not a lap3 checkpoint ({exc})") from exc
-    return Optimizer.from_state_dict(meta)
+    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        # json errors are ValueErrors too; an empty or truncated file is an EOFError or a
+        # BadZipFile
+        raise ValueError(f"checkpoint: {path} is not a lap3 checkpoint ({type(exc).__name__}: "
+                         f"{exc})") from exc
+    state: dict[str, Any] = meta
+    try:
+        return Optimizer.from_state_dict(state)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"checkpoint: {path}: {exc}") from exc

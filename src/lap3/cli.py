@@ -8,10 +8,14 @@ stored, so rerunning the command resumes it).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import re
 import sys
+import tempfile
+import types
+import typing
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
@@ -21,18 +25,18 @@ import numpy as np
 
 import lap3
 from lap3.minimize import ObjectiveError, minimize
-from lap3.registry import available_methods, make_optimizer
+from lap3.registry import available_methods, get_optimizer_class, make_optimizer
 from lap3.runner.execute import run_experiment
 from lap3.runner.experiments import (
     available_experiments,
     available_tasks,
     get_experiment,
-    make_objective,
 )
 from lap3.runner.insight import MAX_WALL_S, write_insight
 from lap3.runner.report import MissingDependencyError, format_table, write_csv, write_plots
 from lap3.runner.rerun import RerunMismatchWarning
-from lap3.runner.store import DEFAULT_DB, ResultStore
+from lap3.runner.store import DEFAULT_DB, NotAResultsDatabaseError, ResultStore
+from lap3.tasks.registry import make_task
 
 EPILOG = f"""\
 examples:
@@ -67,6 +71,14 @@ def _positive_int(text: str) -> int:
         n = 0
     if n < 1 or str(n) != text.strip().lstrip("+"):
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return n
+
+
+def _size(text: str) -> int:
+    """A positive integer of at most :data:`MAX_SIZE` (a dimension, a batch)."""
+    n = _positive_int(text)
+    if n > MAX_SIZE:
+        raise argparse.ArgumentTypeError(f"expected at most {MAX_SIZE}, got {text!r}")
     return n
 
 
@@ -109,6 +121,157 @@ def _options(pairs: Sequence[tuple[str, Any]] | None) -> dict[str, Any]:
     return out
 
 
+# -- checks made before any work -------------------------------------------------------------
+MAX_SIZE = 10**6
+"""Largest value an integer ``-o`` option may take (populations, sample caps, network sizes)."""
+
+POPULATION_OPTIONS = ("popsize", "min_popsize", "n_init")
+"""Integer options that size a batch of evaluations: at most the ``--budget``."""
+
+_TYPE_NAMES: dict[type, str] = {bool: "true or false", int: "an integer", float: "a number",
+                                str: "a string"}
+
+
+def _field_kinds(config: Any) -> dict[str, tuple[type, bool]]:
+    """Field name -> (bool, int, float or str; whether None is allowed) of a Config dataclass,
+    from its annotations; fields of other types are left out (not checked here)."""
+    if not dataclasses.is_dataclass(config):
+        return {}
+    try:
+        hints = typing.get_type_hints(config)
+    except Exception:  # unresolvable annotations: the Config checks its values itself
+        return {}
+    out = {}
+    for f in dataclasses.fields(config):
+        hint = hints.get(f.name)
+        union = isinstance(hint, types.UnionType) or typing.get_origin(hint) is typing.Union
+        members = typing.get_args(hint) if union else (hint,)
+        base = [m for m in members if m is not type(None)]
+        if len(base) == 1 and base[0] in _TYPE_NAMES:
+            out[f.name] = (base[0], len(base) < len(members))
+    return out
+
+
+def _shown(value: Any) -> str:
+    return value if isinstance(value, str) else json.dumps(value)
+
+
+def _typed_value(key: str, value: Any, kind: tuple[type, bool], method: str,
+                 budget: int | None) -> Any:
+    base, nullable = kind
+    expected = _TYPE_NAMES[base] + (" or null" if nullable else "")
+    given = _shown(value)
+
+    def refuse(detail: str = "") -> NoReturn:
+        raise UsageError(f"-o {key}={given}: method {method} expects {expected} for "
+                         f"{key}{detail}")
+
+    if value is None:
+        return None if nullable else refuse()
+    if base is str:
+        return value if isinstance(value, str) else _shown(value)
+    if isinstance(value, bool) != (base is bool):
+        refuse()
+    if base is bool:
+        return value
+    if base is float:
+        if isinstance(value, int | float):
+            return float(value)
+        try:
+            return float(value)  # inf, nan (the Config says whether they are allowed)
+        except (TypeError, ValueError):
+            refuse()
+    if isinstance(value, float) and value.is_integer():
+        value = int(value)  # 1e3
+    if not isinstance(value, int):
+        refuse()
+    if abs(value) > MAX_SIZE:
+        refuse(f" of at most {MAX_SIZE}")
+    if key in POPULATION_OPTIONS and budget is not None and value > budget:
+        refuse(f" of at most the budget ({budget} evaluations, --budget)")
+    return value
+
+
+def typed_options(method: str, pairs: Sequence[tuple[str, Any]] | None,
+                  budget: int | None = None) -> list[tuple[str, Any]]:
+    """The ``-o KEY=VALUE`` pairs checked and converted against the field types of
+    ``method``'s ``Config`` (an int field takes integers up to :data:`MAX_SIZE`, a float field
+    numbers, a bool field true/false, ``null`` where the default may be None; the
+    :data:`POPULATION_OPTIONS` at most ``budget``). Keys that are not Config fields (planner
+    options, typos) pass unchanged, to be checked where they are used.
+
+    Raises:
+        UsageError: naming the option, the expected type and the method.
+    """
+    if not pairs:
+        return []
+    try:
+        klass = get_optimizer_class(method)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from exc
+    kinds = _field_kinds(getattr(klass, "Config", None))
+    return [(k, _typed_value(k, v, kinds[k], klass.name, budget) if k in kinds else v)
+            for k, v in pairs]
+
+
+PICTURE_SUFFIXES = ("eps", "jpeg", "jpg", "pdf", "png", "ps", "svg", "svgz", "tif", "tiff",
+                    "webp")
+"""File types a picture (``--out`` of ``lap3 plan``) may be written as (matplotlib's)."""
+
+
+def check_output(flag: str, path: str | os.PathLike[str] | None, *, directory: bool = False,
+                 beside: bool = False, picture: bool = False) -> None:
+    """Refuse, before any work starts, an output path that cannot be written.
+
+    A missing folder is fine when it can be made (the writers make it): the nearest existing
+    one must then be writable. Writability is tried by creating an unnamed temporary file
+    there (so it also holds for root and for read-only file systems).
+
+    Args:
+        flag: The option, for the message (e.g. ``"--out"``).
+        path: The file (``directory=True``: the folder) to be written; None: nothing to check.
+        directory: ``path`` is a folder that files are written into.
+        beside: Also the folder of an existing file must be writable (SQLite writes its
+            journal beside the database).
+        picture: ``path`` is a picture: its suffix, if any, must be a known image type.
+
+    Raises:
+        UsageError: ``"--out: cannot write PATH: why"``.
+    """
+    if path is None:
+        return
+    text = os.fspath(path)
+
+    def refuse(why: str) -> NoReturn:
+        raise UsageError(f"{flag}: cannot write {text}: {why}")
+
+    if not text.strip():
+        raise UsageError(f"{flag}: empty path")
+    target = Path(text)
+    suffix = target.suffix.lower().lstrip(".")
+    if picture and suffix and suffix not in PICTURE_SUFFIXES:
+        refuse(f"unknown picture type .{suffix} (use one of {', '.join(PICTURE_SUFFIXES)})")
+    if target.exists():
+        if directory != target.is_dir():
+            refuse("not a directory" if directory else "it is a directory")
+        if not directory and not os.access(target, os.W_OK):
+            refuse("permission denied")
+        if not (directory or beside):
+            return
+        folder = target if directory else target.parent
+    else:
+        folder = target.parent
+        while not folder.exists() and folder != folder.parent:
+            folder = folder.parent
+        if not folder.is_dir():
+            refuse(f"{folder} is not a directory")
+    try:
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as exc:
+        refuse(f"directory {folder} is not writable ({exc.strerror or exc})")
+
+
 def _progress_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="show a progress bar (default: when stderr is a terminal)")
@@ -130,7 +293,7 @@ def build_parser() -> argparse.ArgumentParser:
                        epilog="example:\n  lap3 minimize ackley --dim 20 --budget 1000 "
                               "--method random --seed 0")
     p.add_argument("task", metavar="TASK", help="task name (see `lap3 list`), e.g. ackley")
-    p.add_argument("--dim", type=_positive_int, default=20, help="dimension (default 20)")
+    p.add_argument("--dim", type=_size, default=20, help="dimension (default 20)")
     p.add_argument("--budget", type=_positive_int, default=1000,
                    help="number of evaluations (default 1000)")
     p.add_argument("--method", default="lap3", help="optimiser name (default lap3)")
@@ -155,7 +318,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--method", default="lap3", help="optimiser name (default lap3)")
     p.add_argument("--budget", type=_positive_int, default=2000,
                    help="rollouts (default 2000)")
-    p.add_argument("--batch-size", type=_positive_int, default=20, metavar="Q",
+    p.add_argument("--batch-size", type=_size, default=20, metavar="Q",
                    help="candidate plans simulated per optimiser ask (default: 20)")
     p.add_argument("--preset", choices=("paper", "recommended"), default="paper",
                    help="the authors' options (default) or lap3's recommended ones (LaP3's "
@@ -227,7 +390,7 @@ def cmd_minimize(args: argparse.Namespace) -> int:
     """``lap3 minimize``."""
     options = _options(args.option)
     try:
-        task = make_objective(args.task, dim=args.dim)
+        task: Any = make_task(args.task, dim=args.dim)
         opt = make_optimizer(args.method, task.space, seed=args.seed, **options)
     except ValueError as exc:
         raise UsageError(str(exc)) from exc
@@ -253,63 +416,50 @@ def cmd_minimize(args: argparse.Namespace) -> int:
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
-    """``lap3 plan``."""
-    from lap3.envs.minigrid_tasks import TASKS as MINIGRID_TASKS
-    from lap3.planning.planner import Planner
-    from lap3.tasks.nav import method_preset, nav_objective, planner_options
+    """``lap3 plan``: one :func:`~lap3.planning.episode.run_episode` of a planning task."""
+    check_output("--out", args.out, picture=True)
+    from lap3.planning.episode import run_episode
+    from lap3.tasks.base import DrawsPath, PlanningTask
+    from lap3.tasks.registry import task_family_name
 
-    latent = args.latent or ("cnn" if args.method == "lap3" else "none")
-    grid = args.task in MINIGRID_TASKS
     try:
-        if grid:
-            from lap3.tasks import minigrid as mg
-
-            if latent not in mg.LATENTS:
-                raise ValueError(f"--latent: MiniGrid tasks take {', '.join(mg.LATENTS)}, got {latent!r}")
-            options = {**mg.method_preset(args.method), **_options(args.option)}
-            task: Any = mg.MiniGridObjective(args.task, args.seed, latent=latent)
-        else:
-            options = {**method_preset(args.method, args.task, args.preset),
-                       **planner_options(args.preset), **_options(args.option)}
-            if latent == "frames":
-                raise ValueError("--latent frames: only for the MiniGrid tasks")
-            task, _ = nav_objective(args.task, args.seed, latent=latent)
-        if latent == "none" and options.get("latent") == "features":
-            options["latent"] = "x"  # no features to partition on
-        planner = Planner(args.method, horizon=task.horizon, action_dim=task.action_dim,
-                          evaluate=task.evaluate, budget=args.budget, sigma0=task.sigma0,
-                          seed=args.seed, batch_size=args.batch_size,
-                          progress=_show_progress(args.progress), **options)
+        family = task_family_name(args.task)
+        if family == "synthetic":
+            raise ValueError(f"{args.task} is not a planning task; use `lap3 minimize {args.task}`")
+        task_options = {"latent": args.latent} if args.latent else {}
+        ep = run_episode(args.task, args.method, preset=args.preset, budget=args.budget,
+                         seed=args.seed, options=_options(args.option), task_options=task_options,
+                         batch_size=args.batch_size, progress=_show_progress(args.progress))
     except ImportError as exc:
-        kind = "MiniGrid tasks need `pip install lap3[minigrid]`" if grid else "navigation tasks unavailable"
-        raise UsageError(f"{kind}: {exc}") from exc
+        raise UsageError(f"{args.task}: a dependency is missing: {exc}") from exc
     except ValueError as exc:
         raise UsageError(str(exc)) from exc
-    try:
-        plan = planner.plan(task.initial_state())
     except ObjectiveError as exc:
         print(f"lap3: error: {exc}", file=sys.stderr)
         return 1
-    res = planner.last_result
-    assert res is not None
-    out = task.outcome(plan)
-    print(f"task        {args.task} (seed {args.seed}, horizon {task.horizon}, {task.dim}-D, "
-          f"latent {latent})")
-    print(f"method      {args.method}, options {options}")
+    task = ep.task_object
+    assert isinstance(task, PlanningTask)
+    out = ep.metrics
+    latent = getattr(task, "latent", None)
+    rule = getattr(task, "success", None)
+    print(f"task        {args.task} (seed {args.seed}, horizon {task.horizon}, "
+          f"{task.horizon * task.action_dim}-D" + (f", latent {latent}" if latent else "")
+          + (f", success rule {rule}" if rule else "") + ")")
+    print(f"method      {ep.method}, preset {args.preset}, options {ep.options}"
+          + (f", planner {ep.planner_options}" if ep.planner_options else ""))
     print(f"success     {'yes' if out['success'] else 'no'}")
-    print(f"return      {out['return']:.6g} (episode length {int(out['end_t'])})")
-    print(f"rollouts    {res.nfev}")
-    print(f"wall time   {res.wall_time:.3f} s")
+    length = f" (episode length {int(out['end_t'])})" if "end_t" in out else ""
+    print(f"return      {out['return']:.6g}{length}")
+    print(f"rollouts    {ep.nfev}")
+    print(f"wall time   {ep.wall_s:.3f} s")
     if args.out:
         ok = "success" if out["success"] else "failure"
-        title = f"{args.task} seed {args.seed}: {args.method}, {ok}, return {out['return']:.3g}"
+        title = f"{args.task} seed {args.seed}: {ep.method}, {ok}, return {out['return']:.3g}"
+        if not isinstance(task, DrawsPath):
+            print(f"lap3: error: {args.task}: no path picture for this task", file=sys.stderr)
+            return 1
         try:
-            if grid:
-                task.plot(plan, args.out, title=title)
-            else:
-                from lap3.envs.nav.render import plot_path
-
-                plot_path(task.layout, task.path(plan), args.out, title=title)
+            task.plot(ep.x, args.out, title=title)
         except ImportError as exc:
             print(f"lap3: error: cannot draw the path ({exc})", file=sys.stderr)
             return 1
@@ -319,6 +469,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 def cmd_bench(args: argparse.Namespace) -> int:
     """``lap3 bench``."""
+    if args.db != ":memory:":
+        check_output("--db", args.db, beside=True)
     try:
         exp = get_experiment(args.experiment).select(args.methods, args.tasks)
         store = ResultStore(args.db)
@@ -344,6 +496,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
         if summary.skipped:
             print(f"lap3: {summary.skipped} of {summary.total} trials were already stored",
                   file=sys.stderr)
+        if summary.shared:
+            print(f"lap3: {summary.shared} of {summary.total} trials were run by another lap3 "
+                  f"sharing {args.db}", file=sys.stderr)
         print(format_table(exp, store))
     if summary.failures:
         print(f"lap3: error: {len(summary.failures)} of {summary.total} trials failed (the "
@@ -363,6 +518,13 @@ def cmd_report(args: argparse.Namespace) -> int:
     if not Path(args.db).exists():
         raise UsageError(f"no results database at {args.db}; run `lap3 bench {exp.name}` "
                          "first or pass --db")
+    if args.csv:
+        check_output("--csv", args.csv)
+        if Path(args.csv).resolve() == Path(args.db).resolve():
+            raise UsageError(f"--csv: {args.csv} is the results database (--db); pick another file")
+    if not args.no_plots or args.insight:
+        check_output("--out", Path(args.out) if args.out else Path("lap3_out") / exp.name,
+                     directory=True)
     try:
         store = ResultStore(args.db)
     except ValueError as exc:
@@ -440,9 +602,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command is None:
             parser.print_help()
             return 2
+        if getattr(args, "option", None) and getattr(args, "method", None):
+            args.option = typed_options(args.method, args.option, getattr(args, "budget", None))
         code: int = args.func(args)
         return code
-    except UsageError as exc:
+    except (UsageError, NotAResultsDatabaseError) as exc:  # the latter: also mid-command
         print(f"lap3: error: {_one_line(str(exc))}", file=sys.stderr)
         return 2
     except SystemExit as exc:  # --help, --version

@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.optimize import OptimizeResult
 
+from lap3._checks import as_numbers, check_bool
 from lap3.base import Optimizer
 from lap3.registry import make_optimizer
 from lap3.space import FloatArray, Space, as_space
@@ -53,14 +54,17 @@ def _split_output(out: Any, n: int) -> tuple[FloatArray, FloatArray | None]:
         if len(out) != 2:
             raise ValueError("objective: return values, or a (values, features) pair")
         out, feats = out
-    vals = np.asarray(out, dtype=float)
+    if out is None:
+        raise TypeError(f"objective: returned None; expected {'a number' if n == 1 else f'{n} numbers'}"
+                        " (or a (values, features) pair) - a missing return statement?")
+    vals = as_numbers(out, "objective: values")
     if vals.ndim == 0 and n == 1:
         vals = vals.reshape(1)
     if vals.shape != (n,):
         raise ValueError(f"objective: expected {n} values (shape ({n},)), got shape {vals.shape}")
     F = None
     if feats is not None:
-        F = np.asarray(feats, dtype=float)
+        F = as_numbers(feats, "objective: features")
         if F.ndim == 0 or F.shape[0] != n:
             raise ValueError(f"objective: features must have a leading dimension of {n}, got {F.shape}")
         F = F.reshape(n, -1)
@@ -92,7 +96,12 @@ def _evaluate(
 
 def _scalar_output(r: Any) -> tuple[FloatArray, FloatArray | None]:
     """One candidate's ``f(x)``: a value, or ``(value, features)``."""
-    return _split_output(r if not isinstance(r, tuple) else (np.asarray([r[0]]), np.asarray(r[1])[None]), 1)
+    if isinstance(r, tuple) and len(r) == 2:
+        if r[0] is None or r[1] is None:
+            which = "value" if r[0] is None else "features"
+            raise TypeError(f"objective: returned None as the {which} of a (value, features) pair")
+        r = ([r[0]], as_numbers(r[1], "objective: features")[None])
+    return _split_output(r, 1)
 
 
 def _run_async(opt: Optimizer, fun: Callable[..., Any], vectorized: bool, executor: Executor,
@@ -115,6 +124,7 @@ def _run_async(opt: Optimizer, fun: Callable[..., Any], vectorized: bool, execut
             try:
                 out = fut.result()
                 vals, feats = _split_output(out, 1) if vectorized else _scalar_output(out)
+                opt.check_tell(X, vals, feats)
             except Exception as exc:
                 raise failed(exc) from exc
             opt.tell(X, sign * vals, feats)
@@ -162,7 +172,6 @@ def minimize(
     chunk_size: int | None = None,
     callback: Callback | None = None,
     progress: bool = False,
-    _sign: float = 1.0,
     **options: Any,
 ) -> OptimizeResult:
     """Minimise ``fun`` with a fixed budget of evaluations.
@@ -171,9 +180,12 @@ def minimize(
         fun: ``f(x) -> float`` (or ``-> (float, features)``) for one point of shape (D,); with
             ``vectorized=True``, ``f(X) -> values`` (or ``(values, features)``) for a batch
             X of shape (n, D).
-        bounds: ``(low, high)`` with ``dim``, a (D, 2) array, ``scipy.optimize.Bounds``, a
-            :class:`~lap3.Space`, or None with ``x0``/``sigma0`` for an unbounded space with a
-            Gaussian prior.
+        bounds: ``(low, high)`` scalars with ``dim``, ``(lower, upper)`` vectors of length D
+            (pycma's and nevergrad's form), a (D, 2) array of (low, high) pairs per dimension
+            (scipy's form), ``scipy.optimize.Bounds``, a :class:`~lap3.Space`, or None with
+            ``x0``/``sigma0`` for an unbounded space with a Gaussian prior. A 2 x 2 array is
+            read as pairs per dimension, ``[[lo0, hi0], [lo1, hi1]]``; give 2-D lower/upper
+            vectors as ``scipy.optimize.Bounds(lower, upper)``.
         budget: Number of evaluations.
         method: A registered optimiser name (see :func:`lap3.available_methods`) or an
             :class:`~lap3.Optimizer` instance.
@@ -200,8 +212,28 @@ def minimize(
 
     Raises:
         ValueError: on bad bounds, budget, method or options.
-        ObjectiveError: when ``fun`` fails; its ``result`` keeps every evaluation made.
+        TypeError: on arguments of the wrong type (e.g. ``method=None``, ``sigma0="abc"``).
+        ObjectiveError: when ``fun`` raises or returns something unusable (None, complex or
+            non-numeric values, wrong shapes, NaN/inf features, features of a changing width);
+            its ``result`` keeps every evaluation made.
     """
+    return _minimize(fun, bounds, budget, method, seed, 1.0, dim=dim, x0=x0, sigma0=sigma0,
+                     vectorized=vectorized, batch_size=batch_size, executor=executor,
+                     asynchronous=asynchronous, chunk_size=chunk_size, callback=callback,
+                     progress=progress, **options)
+
+
+def _minimize(
+    fun: Callable[..., Any], bounds: Any, budget: int, method: str | Optimizer,
+    seed: int | None, _sign: float, *, dim: int | None = None, x0: ArrayLike | None = None,
+    sigma0: float | None = None, vectorized: bool = False, batch_size: int | None = None,
+    executor: Executor | None = None, asynchronous: bool = False, chunk_size: int | None = None,
+    callback: Callback | None = None, progress: bool = False, **options: Any,
+) -> OptimizeResult:
+    """The loop of :func:`minimize`, telling ``_sign * fun`` (-1 for :func:`maximize`)."""
+    for flag, v in (("vectorized", vectorized), ("asynchronous", asynchronous),
+                    ("progress", progress)):
+        check_bool(flag, v)
     if isinstance(budget, bool) or not isinstance(budget, int | np.integer) or budget < 1:
         raise ValueError(f"budget: expected a positive integer number of evaluations, got {budget!r}")
     if not callable(fun):
@@ -217,7 +249,8 @@ def minimize(
     else:
         space: Space = as_space(bounds, dim=dim, x0=x0, sigma0=sigma0)
         opt = make_optimizer(method, space, seed=seed, **options)
-    if batch_size is not None and (not isinstance(batch_size, int | np.integer) or batch_size < 1):
+    if batch_size is not None and (isinstance(batch_size, bool)
+                                   or not isinstance(batch_size, int | np.integer) or batch_size < 1):
         raise ValueError(f"batch_size: expected a positive integer, got {batch_size!r}")
     q = int(batch_size) if batch_size is not None else opt.batch_hint
     if chunk_size is not None and (isinstance(chunk_size, bool)
@@ -261,6 +294,7 @@ def minimize(
             X = opt.ask(n)
             try:
                 vals, feats = _evaluate(fun, X, vectorized, executor, chunk)
+                opt.check_tell(X, vals, feats)  # NaN or re-sized features: keep the result
             except Exception as exc:
                 raise failed(exc) from exc
             opt.tell(X, _sign * vals, feats)
@@ -280,4 +314,4 @@ def maximize(fun: Callable[..., Any], bounds: Any = None, budget: int = 1000,
     The optimiser is told ``-fun``; the result's ``fun`` and ``history.values`` are in the
     caller's sign (the maximum found and the returns as evaluated).
     """
-    return minimize(fun, bounds, budget, method, seed, _sign=-1.0, **kwargs)
+    return _minimize(fun, bounds, budget, method, seed, -1.0, **kwargs)

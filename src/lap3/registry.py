@@ -64,6 +64,21 @@ def available_methods() -> list[str]:
     return sorted(set(_BUILTIN) | set(_REGISTRY))
 
 
-def make_optimizer(method: str, space: Space, seed: int | None = None, **options: Any) -> Optimizer:
-    """Create a registered optimiser by name, e.g. ``make_optimizer("lap3", space, seed=0)``."""
-    return get_optimizer_class(method)(space, seed=seed, **options)
+def make_optimizer(method: str, space: Space, seed: int | None = None, *, preset: str | None = None,
+                   family: str = "synthetic", task: str | None = None, **options: Any) -> Optimizer:
+    """Create a registered optimiser by name, e.g. ``make_optimizer("lap3", space, seed=0)``.
+
+    Args:
+        method: A name from :func:`available_methods`.
+        space: The search space.
+        seed: Seed of the optimiser's random streams.
+        preset: ``"paper"`` or ``"recommended"`` (:mod:`lap3.optimizers.presets`) for the task
+            ``family`` (and ``task``); ``options`` override the preset's.
+        **options: Fields of the method's ``Config``.
+    """
+    klass = get_optimizer_class(method)
+    if preset is not None:
+        from lap3.optimizers.presets import preset as named_preset
+
+        options = {**named_preset(preset, klass.name, family, task).method, **options}
+    return klass(space, seed=seed, **options)

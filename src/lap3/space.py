@@ -14,6 +14,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from lap3._checks import as_numbers, check_int, check_positive
+
 FloatArray = NDArray[np.float64]
 
 
@@ -33,6 +35,29 @@ class Space:
     upper: FloatArray | None
     x0: FloatArray
     sigma0: float
+
+    def __post_init__(self) -> None:
+        # Every way of making a Space (box, gaussian, from_dict of an edited checkpoint) ends
+        # here, so an invalid one never reaches an optimiser (NaN asks, pycma crashes).
+        x0 = np.asarray(self.x0)
+        if x0.ndim != 1 or x0.size == 0 or x0.dtype.kind not in "iuf":
+            raise ValueError(f"x0: expected a float vector of shape (D,), got {x0!r}")
+        if not np.all(np.isfinite(x0)):
+            raise ValueError(f"x0: must be finite, got {x0.tolist()}")
+        check_positive("sigma0", self.sigma0)
+        if (self.lower is None) != (self.upper is None):
+            raise ValueError("bounds: give both lower and upper, or neither")
+        if self.lower is not None and self.upper is not None:
+            lo, hi = np.asarray(self.lower), np.asarray(self.upper)
+            if lo.shape != x0.shape or hi.shape != x0.shape:
+                raise ValueError(f"bounds: lower {lo.shape} and upper {hi.shape} must have the "
+                                 f"shape of x0 {x0.shape}")
+            if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(lo < hi)):
+                raise ValueError("bounds: lower and upper must be finite with lower < upper")
+            with np.errstate(over="ignore"):
+                if not np.all(np.isfinite(hi - lo)):
+                    raise ValueError("bounds: upper - lower overflows a float (|bounds| up to "
+                                     "about 1e308 on both sides); rescale the problem")
 
     @property
     def dim(self) -> int:
@@ -54,11 +79,16 @@ class Space:
     @classmethod
     def box(cls, lower: ArrayLike, upper: ArrayLike, dim: int | None = None) -> Space:
         """A box [lower, upper]; scalars are broadcast to ``dim`` coordinates."""
-        lo = np.asarray(lower, dtype=float)
-        hi = np.asarray(upper, dtype=float)
+        lo = as_numbers(lower, "bounds: lower")
+        hi = as_numbers(upper, "bounds: upper")
         if dim is not None:
-            lo = np.broadcast_to(lo, (dim,)).astype(float)
-            hi = np.broadcast_to(hi, (dim,)).astype(float)
+            dim = check_int("dim", dim, 1)
+            try:
+                lo = np.broadcast_to(lo, (dim,)).astype(float)
+                hi = np.broadcast_to(hi, (dim,)).astype(float)
+            except ValueError as exc:
+                raise ValueError(f"bounds: lower {lo.shape} and upper {hi.shape} do not fit "
+                                 f"dim={dim}") from exc
         if lo.ndim != 1 or hi.shape != lo.shape or lo.size == 0:
             raise ValueError(
                 f"bounds: expected lower and upper of equal shape (D,), got {lo.shape} and "
@@ -72,22 +102,31 @@ class Space:
                 f"bounds: lower must be < upper in every coordinate; coordinate {bad} has "
                 f"lower={lo[bad]} >= upper={hi[bad]}"
             )
-        return cls(lo.copy(), hi.copy(), (lo + hi) / 2.0, float(0.25 * np.mean(hi - lo)))
+        with np.errstate(over="ignore"):
+            centre = (lo + hi) / 2.0
+            if not np.all(np.isfinite(centre)):  # |bounds| near the float limit
+                centre = lo / 2.0 + hi / 2.0
+            width = hi - lo
+        if not np.all(np.isfinite(width)):
+            raise ValueError("bounds: upper - lower overflows a float (|bounds| up to about 1e308 "
+                             "on both sides); rescale the problem")
+        return cls(lo.copy(), hi.copy(), centre, float(0.25 * np.mean(width)))
 
     @classmethod
     def gaussian(cls, x0: ArrayLike, sigma0: float = 1.0, dim: int | None = None) -> Space:
         """An unbounded space with prior N(x0, sigma0^2 I)."""
-        c = np.asarray(x0, dtype=float)
+        c = as_numbers(x0, "x0")
         if dim is not None:
-            c = np.broadcast_to(c, (dim,)).astype(float)
+            dim = check_int("dim", dim, 1)
+            try:
+                c = np.broadcast_to(c, (dim,)).astype(float)
+            except ValueError as exc:
+                raise ValueError(f"x0: shape {c.shape} does not fit dim={dim}") from exc
         if c.ndim != 1 or c.size == 0:
             raise ValueError(f"x0: expected shape (D,), got {c.shape}; pass dim= with scalar x0")
         if not np.all(np.isfinite(c)):
             raise ValueError("x0: must be finite")
-        s = float(sigma0)
-        if not (np.isfinite(s) and s > 0):
-            raise ValueError(f"sigma0: must be a finite positive number, got {sigma0!r}")
-        return cls(None, None, c.copy(), s)
+        return cls(None, None, c.copy(), check_positive("sigma0", sigma0))
 
     def sample_init(self, rng: np.random.Generator, n: int) -> FloatArray:
         """Initial design: Latin hypercube in a box, Gaussian prior otherwise."""
@@ -121,11 +160,24 @@ class Space:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Space:
-        """Inverse of :meth:`to_dict`."""
-        if d["lower"] is None:
-            return cls.gaussian(d["x0"], d["sigma0"])
-        sp = cls.box(d["lower"], d["upper"])
-        return cls(sp.lower, sp.upper, np.asarray(d["x0"], float), float(d["sigma0"]))
+        """Inverse of :meth:`to_dict`.
+
+        Raises:
+            ValueError: if ``d`` is not a valid space (missing or extra keys, non-finite
+                x0, sigma0 not finite and > 0, bad bounds); checkpoints are untrusted input.
+        """
+        keys = {"lower", "upper", "x0", "sigma0"}
+        if not isinstance(d, dict) or set(d) != keys:
+            got = sorted(d) if isinstance(d, dict) else type(d).__name__
+            raise ValueError(f"space: expected a dict with keys {sorted(keys)}, got {got}")
+        try:
+            if d["lower"] is None:
+                return cls.gaussian(d["x0"], d["sigma0"])
+            sp = cls.box(d["lower"], d["upper"])
+            return cls(sp.lower, sp.upper, as_numbers(d["x0"], "x0"),
+                       check_positive("sigma0", d["sigma0"]))
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"space: {exc}") from exc
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Space):
@@ -145,14 +197,24 @@ def as_space(
     """Build a :class:`Space` from the usual ways users write bounds.
 
     Accepted: a :class:`Space`; ``scipy.optimize.Bounds``; a (D, 2) array or sequence of
-    (low, high) pairs; a (low, high) pair of scalars with ``dim``; or ``None`` with ``x0`` (and
-    optional ``sigma0``, default 1) for an unbounded space with a Gaussian prior.
+    (low, high) pairs per dimension (scipy's form); a ``(lower, upper)`` pair of length-D
+    vectors (pycma's and nevergrad's form; a scalar on one side is broadcast); a (low, high)
+    pair of scalars with ``dim``; or ``None`` with ``x0`` (and optional ``sigma0``, default 1)
+    for an unbounded space with a Gaussian prior.
+
+    A 2 x 2 array is ambiguous for D = 2; it is read as pairs per dimension,
+    ``[[lo0, hi0], [lo1, hi1]]`` (scipy's form, and what lap3 always did). Pass
+    ``scipy.optimize.Bounds(lower, upper)`` or ``Space.box(lower, upper)`` for two-dimensional
+    lower/upper vectors.
 
     Raises:
         ValueError: naming the argument, when the bounds are malformed.
+        TypeError: when ``dim`` is not an integer or ``sigma0`` not a number.
     """
     if isinstance(bounds, Space):
         return bounds
+    if dim is not None:
+        dim = check_int("dim", dim, 1)
     if bounds is None:
         if x0 is None:
             raise ValueError("bounds: give bounds=(low, high) with dim=, or x0= for an unbounded space")
@@ -161,26 +223,53 @@ def as_space(
         sp = Space.box(bounds.lb, bounds.ub, dim=dim)
     else:
         try:
-            arr = np.asarray(bounds, dtype=float)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"bounds: could not read {bounds!r} as numbers") from exc
-        if arr.ndim == 1 and arr.shape[0] == 2:
+            arr = as_numbers(bounds, "bounds")
+        except ValueError:
+            arr = None  # ragged: maybe (lower vector, upper scalar)
+        if arr is None:
+            if not (isinstance(bounds, Sequence) and len(bounds) == 2):
+                raise ValueError(f"bounds: could not read {bounds!r} as numbers; expected "
+                                 "(low, high), (lower, upper) vectors or a (D, 2) array")
+            lo, hi = as_numbers(bounds[0], "bounds: lower"), as_numbers(bounds[1], "bounds: upper")
+            if lo.ndim > 1 or hi.ndim > 1:
+                raise ValueError(f"bounds: expected (lower, upper) vectors, got shapes {lo.shape} "
+                                 f"and {hi.shape}")
+            sp = Space.box(lo, hi, dim=max(lo.size, hi.size) if dim is None else dim)
+        elif arr.ndim == 1 and arr.shape[0] == 2:
             if dim is None:
                 raise ValueError("bounds: a single (low, high) pair needs dim=")
             sp = Space.box(arr[0], arr[1], dim=dim)
         elif arr.ndim == 2 and arr.shape[1] == 2:
+            # (D, 2) pairs per dimension; also the reading of a 2 x 2 array (see above).
             if dim is not None and dim != arr.shape[0]:
-                raise ValueError(f"bounds: {arr.shape[0]} pairs given but dim={dim}")
+                raise ValueError(f"bounds: {arr.shape[0]} (low, high) pairs given but dim={dim}")
+            if arr.shape[0] == 2 and np.any(arr[:, 0] >= arr[:, 1]) and np.all(arr[0] < arr[1]):
+                raise ValueError(
+                    f"bounds: a 2 x 2 array is read as (low, high) pairs per dimension "
+                    f"[[lo0, hi0], [lo1, hi1]], and {arr.tolist()} has low >= high; for "
+                    "(lower, upper) vectors in 2-D pass scipy.optimize.Bounds(lower, upper) "
+                    "or lap3.Space.box(lower, upper)")
             sp = Space.box(arr[:, 0], arr[:, 1])
+        elif arr.ndim == 2 and arr.shape[0] == 2:
+            # (lower, upper) vectors of length D != 2 (pycma's and nevergrad's form).
+            if dim is not None and dim != arr.shape[1]:
+                raise ValueError(f"bounds: (lower, upper) vectors of length {arr.shape[1]} "
+                                 f"given but dim={dim}")
+            sp = Space.box(arr[0], arr[1])
         else:
             raise ValueError(
-                f"bounds: expected (low, high), a (D, 2) array or scipy Bounds, got shape {arr.shape}"
-            )
+                f"bounds: expected (low, high) scalars with dim=, (lower, upper) vectors of "
+                f"length D, a (D, 2) array of (low, high) pairs or scipy Bounds, got shape "
+                f"{arr.shape}")
     if x0 is not None or sigma0 is not None:
-        c = sp.x0 if x0 is None else np.broadcast_to(np.asarray(x0, float), (sp.dim,)).copy()
-        s = sp.sigma0 if sigma0 is None else float(sigma0)
-        if not (np.isfinite(s) and s > 0):
-            raise ValueError(f"sigma0: must be a finite positive number, got {sigma0!r}")
+        c = sp.x0
+        if x0 is not None:
+            c0 = as_numbers(x0, "x0")
+            try:
+                c = np.broadcast_to(c0, (sp.dim,)).copy()
+            except ValueError as exc:
+                raise ValueError(f"x0: expected shape ({sp.dim},), got {c0.shape}") from exc
+        s = sp.sigma0 if sigma0 is None else check_positive("sigma0", sigma0)
         sp = Space(sp.lower, sp.upper, c, s)
     return sp
 
@@ -200,10 +289,13 @@ def as_sequences(X: ArrayLike, horizon: int, action_dim: int, name: str = "X") -
 
 
 def check_points(X: ArrayLike, dim: int, name: str = "X") -> FloatArray:
-    """Validate a batch of points: shape (n, D) (a single (D,) point is promoted), finite."""
-    arr = np.asarray(X, dtype=float)
+    """Validate a batch of points: shape (n, D) (a single (D,) point is promoted; an empty
+    sequence is the empty batch (0, D)), real and finite."""
+    arr = as_numbers(X, name)
     if arr.ndim == 1 and arr.shape[0] == dim:
         arr = arr[None, :]
+    elif arr.ndim == 1 and arr.size == 0:
+        arr = arr.reshape(0, dim)
     if arr.ndim != 2 or arr.shape[1] != dim:
         raise ValueError(f"{name}: expected shape (n, {dim}), got {np.shape(X)}")
     if not np.all(np.isfinite(arr)):

@@ -16,8 +16,9 @@ def rank_safe(values: FloatArray) -> FloatArray:
     """Map non-finite values to finite ones that keep their rank (minimisation).
 
     NaN and +inf become worse than the worst finite value, -inf better than the best, each by
-    ``max(1, span)`` of the finite values. All non-finite gives zeros. This is the one place where
-    the "NaN ranks worst" rule of the conventions is implemented.
+    ``max(1, span)`` of the finite values (capped at the largest float, so values near 1e308
+    never become inf). All non-finite gives zeros. This is the one place where the "NaN ranks
+    worst" rule of the conventions is implemented.
     """
     v = np.asarray(values, dtype=float)
     finite = np.isfinite(v)
@@ -28,11 +29,20 @@ def rank_safe(values: FloatArray) -> FloatArray:
         out[np.isneginf(v)] = -1.0
         return out
     lo, hi = float(v[finite].min()), float(v[finite].max())
-    margin = max(1.0, hi - lo)
     out = v.copy()
-    out[np.isnan(v) | np.isposinf(v)] = hi + margin
-    out[np.isneginf(v)] = lo - margin
+    worst, best = _outside(lo, hi)
+    out[np.isnan(v) | np.isposinf(v)] = worst
+    out[np.isneginf(v)] = best
     return out
+
+
+_FMAX = float(np.finfo(float).max)
+
+
+def _outside(lo: float, hi: float) -> tuple[float, float]:
+    """Finite stand-ins for +inf/NaN and -inf: ``max(1, hi - lo)`` beyond the finite range."""
+    margin = max(1.0, hi - lo)  # Python floats overflow to inf, without a warning
+    return min(hi + margin, _FMAX), max(lo - margin, -_FMAX)
 
 
 class SampleStore:
@@ -63,9 +73,9 @@ class SampleStore:
             F[: self.n] = self._F[: self.n]
             self._F = F
 
-    def add(self, X: FloatArray, values: FloatArray, features: FloatArray | None) -> NDArray[np.intp]:
-        """Append a batch; returns the indices the samples got."""
-        m = X.shape[0]
+    def check_features(self, features: FloatArray | None) -> None:
+        """Raise a ValueError unless a batch with these features (n, F) or None can be added:
+        every batch has features or none does, always of the same width."""
         if features is not None:
             if self._F is None:
                 if self.n > 0:
@@ -73,7 +83,6 @@ class SampleStore:
                         "features: earlier samples were told without features; tell features "
                         "for every batch or for none"
                     )
-                self._F = np.empty((self._X.shape[0], features.shape[1]))
             elif features.shape[1] != self._F.shape[1]:
                 raise ValueError(
                     f"features: expected {self._F.shape[1]} features per sample (as before), "
@@ -81,6 +90,15 @@ class SampleStore:
                 )
         elif self._F is not None:
             raise ValueError("features: earlier batches had features; this one has none")
+
+    def add(self, X: FloatArray, values: FloatArray, features: FloatArray | None) -> NDArray[np.intp]:
+        """Append a batch; returns the indices the samples got."""
+        m = X.shape[0]
+        self.check_features(features)
+        if m == 0:
+            return np.arange(self.n, self.n)
+        if features is not None and self._F is None:
+            self._F = np.empty((self._X.shape[0], features.shape[1]))
         self._grow(self.n + m)
         sl = slice(self.n, self.n + m)
         self._X[sl] = X
@@ -114,10 +132,10 @@ class SampleStore:
             return v
         if not np.isfinite(self._lo):
             return rank_safe(v)
-        margin = max(1.0, self._hi - self._lo)
         out = v.copy()
-        out[np.isnan(v) | np.isposinf(v)] = self._hi + margin
-        out[np.isneginf(v)] = self._lo - margin
+        worst, best = _outside(self._lo, self._hi)
+        out[np.isnan(v) | np.isposinf(v)] = worst
+        out[np.isneginf(v)] = best
         return out
 
     @property

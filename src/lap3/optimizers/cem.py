@@ -15,6 +15,8 @@ from typing import Any
 
 import numpy as np
 
+from lap3._numerics import mean_std
+from lap3._checks import check_config_fields
 from lap3.base import IntArray
 from lap3.optimizers._population import PopulationOptimizer
 from lap3.space import FloatArray
@@ -42,6 +44,7 @@ class CEMConfig:
     fit_std: bool = True
 
     def __post_init__(self) -> None:
+        check_config_fields(self)  # types; numpy scalars -> Python
         if (isinstance(self.popsize, bool) or not isinstance(self.popsize, int | np.integer)
                 or self.popsize < 2):
             raise ValueError(f"popsize: expected an integer >= 2, got {self.popsize!r}")
@@ -96,8 +99,9 @@ class CEM(PopulationOptimizer):
         elite_rows = rows[np.argsort(vals, kind="stable")[: self.config.n_elite]]
         elites = self.store.X[elite_rows]
         a = float(self.config.alpha)
-        self.mean = a * self.mean + (1.0 - a) * elites.mean(axis=0)
+        e_mean, e_std = mean_std(elites)  # no overflow for huge boxes
+        self.mean = a * self.mean + (1.0 - a) * e_mean
         if self.config.fit_std:
-            std = elites.std(axis=0) if len(elites) > 1 else self.std
+            std = e_std if len(elites) > 1 else self.std
             self.std = np.maximum(a * self.std + (1.0 - a) * std, self.config.min_std)
         self._kept_elites(elite_rows)

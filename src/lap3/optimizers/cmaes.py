@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lap3._checks import check_config_fields
 from lap3.base import IntArray, Optimizer
 from lap3.samplers.cmaes import CMAStream
 from lap3.space import FloatArray
@@ -37,6 +38,7 @@ class CMAESConfig:
     restarts: bool = False
 
     def __post_init__(self) -> None:
+        check_config_fields(self)  # types; numpy scalars -> Python
         if self.sigma is not None and not (np.isfinite(self.sigma) and self.sigma > 0):
             raise ValueError(f"sigma: expected a positive number or None, got {self.sigma!r}")
         if self.popsize is not None and (

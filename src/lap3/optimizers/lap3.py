@@ -1,6 +1,6 @@
 """LaP3 (Latent Space Partitions for Path Planning) and LaMCTS, one ask/tell optimiser.
 
-The loop of SPEC section 1:
+The loop of docs/algorithm.md §2-§7:
 
 1. ``n_init`` initial samples (Latin hypercube in a box, N(x0, sigma0^2 I) otherwise).
 2. Every ``repartition_every`` evaluations the tree is rebuilt from all samples (Algorithm 2,
@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from lap3._checks import check_config_fields
 from lap3.base import IntArray, Optimizer
 from lap3.latents import LatentMap, available_latents, is_latent_name, make_latent
 from lap3.latents.realnvp import RealNVP
@@ -140,7 +141,17 @@ class LaP3Config:
     flow_steps: int = 50
     flow_max_samples: int = 2000
 
+    @classmethod
+    def preset(cls, name: str, family: str = "synthetic", task: str | None = None,
+               **overrides: Any) -> LaP3Config:
+        """The named settings (``"paper"``, ``"recommended"``) for a task family, e.g.
+        ``LaP3Config.preset("paper", "nav", "SelectObj")`` (:mod:`lap3.optimizers.presets`)."""
+        from lap3.optimizers.presets import lap3_options
+
+        return cls(**{**lap3_options(name, family, task), **overrides})
+
     def __post_init__(self) -> None:
+        check_config_fields(self)  # types; numpy scalars -> Python
         def pos_int(name: str, low: int = 1) -> None:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < low:
@@ -378,7 +389,9 @@ class LaP3(Optimizer):
         vlo, vhi = self.store.finite_range
         if not vhi > vlo:
             return 0.0, 1.0
-        return -vhi, vhi - vlo  # utilities = -values: shift by the worst, scale by the range
+        # utilities = -values: shift by the worst, scale by the range (capped: values of
+        # opposite signs near 1e308 have a range beyond the largest float)
+        return -vhi, min(vhi - vlo, float(np.finfo(float).max))
 
     def _tell(self, X: FloatArray, values: FloatArray, features: FloatArray | None,
               tickets: IntArray, indices: IntArray) -> None:

@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from lap3._checks import check_config_fields
 from lap3.base import IntArray
 from lap3.optimizers._population import PopulationOptimizer
 from lap3.space import FloatArray
@@ -57,6 +58,7 @@ class MPPIConfig:
     include_mean: bool = True
 
     def __post_init__(self) -> None:
+        check_config_fields(self)  # types; numpy scalars -> Python
         if (isinstance(self.popsize, bool) or not isinstance(self.popsize, int | np.integer)
                 or self.popsize < 2):
             raise ValueError(f"popsize: expected an integer >= 2, got {self.popsize!r}")

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.distance import cdist
 
+from lap3._checks import check_config_fields
 from lap3.base import IntArray, Optimizer
 from lap3.space import FloatArray
 
@@ -45,6 +46,7 @@ class VOOConfig:
     max_tries: int = 40
 
     def __post_init__(self) -> None:
+        check_config_fields(self)  # types; numpy scalars -> Python
         if not 0.0 <= float(self.exploration) <= 1.0:
             raise ValueError(f"exploration: expected a number in [0, 1], got {self.exploration!r}")
         if not (np.isfinite(self.local_sigma) and self.local_sigma > 0):

@@ -76,6 +76,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from lap3._checks import check_config_fields
 from lap3.base import IntArray, Optimizer
 from lap3.space import FloatArray
 
@@ -112,6 +113,7 @@ class TreeConfig:
     ucb_c: float = 0.5
 
     def __post_init__(self) -> None:
+        check_config_fields(self)  # types; numpy scalars -> Python
         if self.action_dim is not None and (not _is_int(self.action_dim) or self.action_dim < 1):
             raise ValueError(f"action_dim: expected a positive integer or None, got {self.action_dim!r}")
         if not (np.isfinite(self.widening_k) and self.widening_k > 0):

@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.svm import SVC
 
+from lap3._numerics import mean_std
 from lap3.space import FloatArray
 
 IntArray = NDArray[np.intp]
@@ -100,7 +101,7 @@ class SplitResult:
 
     def predict(self, Z: FloatArray) -> IntArray:
         """SVM labels of latent vectors Z (n, k)."""
-        return self.svm.predict((Z - self.mean) / self.scale)
+        return self.svm.predict(_standardize(Z, self.mean, self.scale))
 
     def is_good(self, Z: FloatArray) -> NDArray[np.bool_]:
         """Whether each latent vector falls on the good side."""
@@ -108,10 +109,18 @@ class SplitResult:
 
 
 def _zscore(A: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-    mean = A.mean(axis=0)
-    scale = A.std(axis=0)
+    mean, scale = mean_std(A)  # finite even for |values| near 1e308
     scale = np.where(scale > 1e-12 * (1.0 + np.abs(mean)), scale, 1.0)
-    return (A - mean) / scale, mean, scale
+    return _standardize(A, mean, scale), mean, scale
+
+
+def _standardize(A: FloatArray, mean: FloatArray, scale: FloatArray) -> FloatArray:
+    """(A - mean) / scale, without overflowing for values near the float limit."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        out = (A - mean) / scale
+    if not np.all(np.isfinite(out)):
+        out = A / scale - mean / scale
+    return out
 
 
 def two_means(P: FloatArray, rng: np.random.Generator, restarts: int = 3,
@@ -122,6 +131,11 @@ def two_means(P: FloatArray, rng: np.random.Generator, restarts: int = 3,
     which would dominate a rebuild along a whole tree path.
     """
     n = P.shape[0]
+    big = float(np.max(np.abs(P))) if P.size else 0.0
+    if big > 1e100:
+        # Squared distances would overflow (k-means++ probabilities NaN); scaling by a power
+        # of two leaves the labels unchanged.
+        P = P * np.ldexp(1.0, -int(np.frexp(big)[1]))
     best: IntArray | None = None
     best_inertia = np.inf
     total = P.sum(axis=0)
@@ -169,7 +183,7 @@ def split_node(Z: FloatArray, utility: FloatArray, rng: np.random.Generator,
         The split, or None when the node must stay a leaf.
     """
     n, k = Z.shape
-    if n < 4:
+    if n < 4 or k == 0:  # k == 0: zero-width features, nothing to separate on
         return None
     if config.standardize:
         Zs, mean, scale = _zscore(Z)

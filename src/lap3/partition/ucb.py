@@ -28,12 +28,18 @@ def ucb_scores(children: list[Node], n_parent: int, cp: float, value: str, form:
     out = np.empty(len(children))
     for i, c in enumerate(children):
         v = c.vmax if value == "max" else c.mean
-        out[i] = (v - shift) / scale + 2.0 * cp * math.sqrt(2.0 * g / max(c.n + c.pending, 1))
+        term = (v - shift) / scale
+        if not math.isfinite(term):  # v - shift overflowed (values near 1e308)
+            term = v / scale - shift / scale
+        out[i] = term + 2.0 * cp * math.sqrt(2.0 * g / max(c.n + c.pending, 1))
     return out
 
 
 def _argmax_random(scores: np.ndarray, rng: np.random.Generator) -> int:
-    best = np.flatnonzero(scores >= scores.max() - 1e-12 * (1.0 + abs(scores.max())))
+    scores = np.where(np.isnan(scores), -np.inf, scores)  # e.g. a mean of overflowed sums
+    top = scores.max()
+    tol = 1e-12 * (1.0 + abs(top)) if np.isfinite(top) else 0.0
+    best = np.flatnonzero(scores >= top - tol)
     return int(best[0]) if best.size == 1 else int(rng.choice(best))
 
 

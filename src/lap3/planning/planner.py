@@ -23,6 +23,8 @@ actions, so nothing outside the planner changes. ``rho = 0`` (default) is the pa
 
 from __future__ import annotations
 
+import dataclasses
+import time
 from collections.abc import Callable
 from concurrent.futures import Executor
 from typing import Any
@@ -31,8 +33,9 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.optimize import OptimizeResult
 
+from lap3._checks import check_positive
 from lap3.base import Optimizer, make_config
-from lap3.minimize import Callback, _split_output, maximize
+from lap3.minimize import Callback, ObjectiveError, _result, _split_output, maximize
 from lap3.planning.action_noise import AR1Actions
 from lap3.registry import get_optimizer_class, make_optimizer
 from lap3.space import FloatArray, Space
@@ -94,6 +97,8 @@ class Planner:
         chunk_size: With ``executor``: candidate sequences per task (default 1), so that a
             batched simulator rolls out blocks on each worker.
         **method_options: Options of the optimiser (e.g. ``cp=2.0`` for LaP3), validated here.
+            An optimiser with a ``horizon`` option (iCEM's time-correlated noise) gets the plan's
+            horizon unless it is given.
 
     Attributes:
         last_result: The :class:`scipy.optimize.OptimizeResult` of the latest plan (returns in
@@ -122,9 +127,7 @@ class Planner:
             if replan_every > self.horizon:
                 raise ValueError(f"replan_every: expected at most the horizon {self.horizon}, "
                                  f"got {replan_every}")
-        s = float(sigma0)
-        if not (np.isfinite(s) and s > 0):
-            raise ValueError(f"sigma0: expected a finite positive number, got {sigma0!r}")
+        s = check_positive("sigma0", sigma0)
         if batch_size is not None:
             batch_size = _pos_int("batch_size", batch_size)
         if chunk_size is not None:
@@ -133,7 +136,11 @@ class Planner:
             raise ValueError("asynchronous: needs an executor")
         if not isinstance(method, str):
             raise TypeError(f"method: expected a registered optimiser name, got {method!r}")
-        make_config(get_optimizer_class(method), method_options)  # fail early on bad options
+        klass = get_optimizer_class(method)
+        if "horizon" in {f.name for f in dataclasses.fields(klass.Config)}:
+            # Methods whose noise runs along time (iCEM) read the plan as (H, A) steps.
+            method_options.setdefault("horizon", self.horizon)
+        make_config(klass, method_options)  # fail early on bad options
         self.basis = AR1Actions(self.horizon, self.action_dim, action_corr)
         self.method = method
         self.evaluate = evaluate
@@ -207,7 +214,13 @@ class Planner:
 
         if warm_start is not None and self.warm_start_eval:
             x0 = opt.space.x0[None, :].copy()
-            returns, feats = _split_output(fun(x0), 1)
+            try:
+                returns, feats = _split_output(fun(x0), 1)
+                opt.check_tell(x0, returns, feats)
+            except Exception as exc:
+                res = _result(opt, 0, time.perf_counter(), f"objective failed: {exc}", False,
+                              -1.0, True)
+                raise ObjectiveError(f"evaluate failed on the warm start: {exc}", res) from exc
             # The planning edge (see lap3.base): optimisers minimise, so tell -return. The
             # loop below does the same inside lap3.maximize.
             opt.tell(x0, -returns, feats)

@@ -19,7 +19,6 @@ from lap3.runner.experiments import (
     available_experiments,
     available_tasks,
     get_experiment,
-    make_objective,
     register_experiment,
     register_task_family,
 )
@@ -53,7 +52,6 @@ __all__ = [
     "available_tasks",
     "format_table",
     "get_experiment",
-    "make_objective",
     "minigrid_grid",
     "nav_grid",
     "register_experiment",

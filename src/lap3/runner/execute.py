@@ -5,9 +5,14 @@ parallelism is across trials); results come back to the main process, which alon
 :class:`~lap3.runner.store.ResultStore`, committing each trial as it arrives. A failing trial is
 recorded and reported at the end; it never loses the others.
 
-A task that is a :class:`PlanningTask` (e.g. a navigation episode) is run as a planning trial:
-a :class:`~lap3.planning.planner.Planner` maximises the return from the episode's initial state, the best
-plan is executed open-loop, and its outcome (``success``, ``return``) is stored with the trial.
+Runners sharing one database (two ``lap3 bench`` on one ``--db``) split the work: each trial is
+claimed in the store just before it is submitted (:meth:`ResultStore.claim`); a trial another
+live runner has claimed is left to it and waited for, so that every runner ends with the whole
+table; the claims of a runner that died are taken over (:data:`~lap3.runner.store.CLAIM_TIMEOUT_S`).
+
+Each trial is one :func:`lap3.planning.episode.run_episode`: a planning task (e.g. a navigation
+episode) is planned open-loop from its initial state, the best plan executed, and its outcome
+(``success``, ``return``) stored with the trial.
 """
 
 from __future__ import annotations
@@ -17,20 +22,21 @@ import dataclasses
 import importlib
 import multiprocessing
 import os
+import time
 import traceback
 from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
-from typing import Any, Protocol, runtime_checkable
+from typing import Any
 
 from lap3.base import Optimizer
-from lap3.minimize import minimize
-from lap3.planning.planner import Planner
+from lap3.planning.episode import PLANNER_OPTIONS, resolve_latent, run_episode
 from lap3.registry import get_optimizer_class, make_optimizer
-from lap3.runner.experiments import Experiment, Setting, make_objective, task_family
-from lap3.runner.store import ResultStore
+from lap3.runner.experiments import Experiment, Setting, task_family
+from lap3.runner.store import ClaimOwner, ResultStore
 from lap3.space import FloatArray
+from lap3.tasks.registry import make_task
 
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
@@ -56,27 +62,6 @@ class TrialOutcome:
     metrics: dict[str, float] = field(default_factory=dict)
 
 
-@runtime_checkable
-class PlanningTask(Protocol):
-    """What a planning trial needs from a task (see :class:`lap3.tasks.nav.NavObjective`)."""
-
-    horizon: int
-    action_dim: int
-
-    @property
-    def space(self) -> Any:
-        """The search space (its ``sigma0`` is the planner's prior)."""
-
-    def initial_state(self) -> Any:
-        """The episode's start state."""
-
-    def evaluate(self, state: Any, action_seqs: Any) -> Any:
-        """Batched rollouts: returns (B,), or (returns, features)."""
-
-    def outcome(self, plan: Any) -> dict[str, float]:
-        """Execute a plan (H, A): at least ``success`` (0/1) and ``return``."""
-
-
 @dataclass(frozen=True)
 class Failure:
     """A trial that raised: ``error`` is one line, ``detail`` the worker's traceback."""
@@ -100,6 +85,8 @@ class RunSummary:
     skipped: int
     completed: int = 0
     failures: list[Failure] = field(default_factory=list)
+    shared: int = 0
+    """Trials another runner sharing the database stored while this one ran."""
 
     @property
     def ok(self) -> bool:
@@ -108,27 +95,10 @@ class RunSummary:
 
 
 # -- one trial -------------------------------------------------------------------------------
-
-TASK_LATENT = "task"
-"""An option ``latent="task"`` in a planning setting is replaced by the task's own
-``partition_latent`` (e.g. ``"nav-cnn-authors:MazeS3:7"``, which depends on the trial's seed)."""
-
-PLANNER_OPTIONS = ("action_corr",)
-"""Options of a planning setting that go to the :class:`~lap3.planning.planner.Planner`, not the optimiser."""
-
-
-def method_options(options: dict[str, Any]) -> dict[str, Any]:
-    """``options`` without the planner's own (:data:`PLANNER_OPTIONS`)."""
-    return {k: v for k, v in options.items() if k not in PLANNER_OPTIONS}
-
-
-PLAN_BATCH = 20
-"""Candidates per ask in planning trials: rollouts are simulated 20 at a time (the budget and
-the search are unchanged in kind; the authors' loop evaluated one candidate per iteration)."""
-
 def run_trial(job: Job) -> TrialOutcome:
-    """Run one trial in this process: ``minimize(task, task.space, budget, method, seed)``, or
-    for a :class:`PlanningTask` (built for environment seed ``job.seed``), a planning trial."""
+    """Run one trial in this process (:func:`lap3.planning.episode.run_episode` with the
+    setting's options and the trial's seed; a planning task is the episode of environment seed
+    ``job.seed``)."""
     return run_trial_with_optimizer(job)[0]
 
 
@@ -136,53 +106,17 @@ def run_trial_with_optimizer(job: Job) -> tuple[TrialOutcome, Optimizer | None]:
     """:func:`run_trial`, also returning the finished optimiser (what the table cannot hold:
     its samples, partition tree and latent map; see :mod:`lap3.runner.rerun`).
 
-    Returns:
-        The outcome, identical to :func:`run_trial`'s, and the optimiser after its last tell
-        (for a planning trial, the optimiser of the planner's one plan).
+    For a planning trial ``value`` and ``trace`` are the best return found and the best-so-far
+    return after each rollout, and ``metrics`` the executed plan's outcome (``success``,
+    ``return``, ...).
     """
     s = job.setting
-    task = make_objective(s.task, seed=job.seed, **dict(s.task_kwargs))
-    if isinstance(task, PlanningTask):
-        return _planning_trial(job, task)
-    res = minimize(task, task.space, s.budget, method=s.method, seed=job.seed,
-                   vectorized=bool(getattr(task, "vectorized", True)), **dict(s.options))
-    best = res.history.best_so_far
-    optimum = getattr(task, "optimum", None)
-    if optimum is None:
-        out = TrialOutcome(job, float(res.fun), None, int(res.nfev), best, float(res.wall_time))
-    else:
-        out = TrialOutcome(job, float(res.fun), float(res.fun) - float(optimum), int(res.nfev),
-                           best - float(optimum), float(res.wall_time))
-    return out, res.optimizer
-
-
-def run_planning_trial(job: Job, task: PlanningTask) -> TrialOutcome:
-    """Plan once from the task's initial state with ``budget`` rollouts (optimiser seed =
-    trial seed), execute the best plan open-loop and record its outcome.
-
-    ``value`` and ``trace`` are the best return found and the best-so-far return after each
-    rollout; ``metrics`` holds the task's outcome (``success``, ``return``, ...).
-    """
-    return _planning_trial(job, task)[0]
-
-
-def _planning_trial(job: Job, task: PlanningTask) -> tuple[TrialOutcome, Optimizer | None]:
-    """:func:`run_planning_trial` and the optimiser of the plan."""
-    s = job.setting
-    options = dict(s.options)
-    if options.get("latent") == TASK_LATENT:
-        options["latent"] = str(task.partition_latent)  # type: ignore[attr-defined]
-    planner_kw = {k: options.pop(k) for k in PLANNER_OPTIONS if k in options}
-    planner = Planner(s.method, horizon=int(task.horizon), action_dim=int(task.action_dim),
-                      evaluate=task.evaluate, budget=s.budget, sigma0=float(task.space.sigma0),
-                      seed=job.seed, batch_size=PLAN_BATCH, **planner_kw, **options)
-    plan = planner.plan(task.initial_state())
-    res = planner.last_result
-    assert res is not None
-    metrics = {k: float(v) for k, v in task.outcome(plan).items()}
-    out = TrialOutcome(job, float(res.fun), None, int(res.nfev), res.history.best_so_far,
-                       float(res.wall_time), metrics)
-    return out, res.optimizer
+    ep = run_episode(s.task, s.method, preset=None, budget=s.budget, seed=job.seed,
+                     options=dict(s.options), task_options=dict(s.task_kwargs))
+    out = TrialOutcome(job, ep.value, ep.regret, ep.nfev,
+                       ep.trace if ep.regret is None else ep.trace - (ep.value - ep.regret),
+                       float(ep.result.wall_time), ep.metrics)
+    return out, ep.optimizer
 
 
 def _safe_trial(job: Job) -> TrialOutcome | Failure:
@@ -258,11 +192,9 @@ def validate(experiment: Experiment) -> None:
             f"(available: {', '.join(available_methods())}); run a subset of methods")
     for s in experiment.settings:
         try:
-            task = make_objective(s.task, seed=0, **dict(s.task_kwargs))
-            opts = method_options(dict(s.options))
-            if opts.get("latent") == TASK_LATENT:
-                opts["latent"] = "auto"  # resolved per trial
-            make_optimizer(s.method, task.space, seed=0, **opts)
+            task = make_task(s.task, seed=0, **dict(s.task_kwargs))
+            opts = {k: v for k, v in dict(s.options).items() if k not in PLANNER_OPTIONS}
+            make_optimizer(s.method, task.space, seed=0, **resolve_latent(opts, task))
         except ValueError as exc:
             raise ValueError(f"{s.row} on {s.column}: {exc}") from exc
 
@@ -328,63 +260,166 @@ def run_experiment(
     bar = tqdm(total=total, initial=summary.skipped, desc=experiment.name, unit="trial",
                disable=not progress)
 
+    def by_other(job: Job, error: str | None) -> None:
+        if error is None:
+            summary.shared += 1
+        else:
+            summary.failures.append(Failure(job, error))
+            bar.set_postfix(failed=len(summary.failures))
+        bar.update(1)
+
+    feed = _Feed(experiment.name, store, jobs, by_other)
+
     def handle(out: TrialOutcome | Failure) -> None:
         s = out.job.setting
         if isinstance(out, Failure):
             summary.failures.append(out)
             store.add_failure(experiment.name, s.key, out.job.seed, out.error)
+            store.release(experiment.name, s.key, out.job.seed, feed.owner, failed=True)
             bar.set_postfix(failed=len(summary.failures))
         else:
             store.add_trial(experiment.name, s.key, out.job.seed, row=s.row, column=s.column,
                             config={**s.config, "seed": out.job.seed}, value=out.value,
                             regret=out.regret, nfev=out.nfev, trace=out.trace,
                             wall_s=out.wall_s, metrics=out.metrics)
+            store.release(experiment.name, s.key, out.job.seed, feed.owner)
             summary.completed += 1
         bar.update(1)
         if on_result is not None:
             on_result(out)
 
     try:
-        if client is not None:
-            from lap3.runner.dask_backend import run_on_dask
-
-            run_on_dask(jobs, client, handle, _safe_trial)
-        elif workers == 1:
-            with _limit_loaded_threadpools():
-                for job in jobs:
-                    handle(_safe_trial(job))
-        else:
-            _run_pool(jobs, min(workers, len(jobs)), handle)
+        with store.keep_claims(feed.owner):
+            if client is not None:
+                _run_dask(feed, client, handle)
+            elif workers == 1:
+                with _limit_loaded_threadpools():
+                    while (job := feed.next()) is not None or feed.waiting:
+                        if job is None:
+                            feed.wait()
+                        else:
+                            handle(_safe_trial(job))
+            else:
+                _run_pool(feed, min(workers, len(jobs)), handle)
     finally:
         bar.close()
     return summary
 
 
-def _run_pool(jobs: list[Job], workers: int,
+POLL_S = 1.0
+"""How often a runner waiting for trials another runner claimed looks at them again."""
+
+
+class _Feed:
+    """The pending jobs of one run, claimed in the store one at a time as they are taken
+    (:meth:`next`), so that runners sharing the database split them. A job another live runner
+    holds is watched (:meth:`wait`) until it is stored or failed there (``on_other(job, None
+    or the error)``) or abandoned (its runner died: it is claimed and run here)."""
+
+    def __init__(self, experiment: str, store: ResultStore, jobs: list[Job],
+                 on_other: Callable[[Job, str | None], None]) -> None:
+        self.experiment = experiment
+        self.store = store
+        self.owner = ClaimOwner.new()
+        self.since = time.time()
+        self.settings = list(dict.fromkeys(j.setting for j in jobs))
+        self._todo = list(reversed(jobs))
+        self._watched: list[Job] = []
+        self._on_other = on_other
+
+    def next(self) -> Job | None:
+        """The next job, now claimed by this run; None when none can be claimed now."""
+        while self._todo:
+            job = self._todo.pop()
+            state = self.store.claim(self.experiment, job.setting.key, job.seed, self.owner,
+                                     since=self.since)
+            if state == "claimed":
+                return job
+            if state == "running":
+                self._watched.append(job)
+            elif state == "done":
+                self._on_other(job, None)
+            else:
+                self._on_other(job, self._failure(job))
+        return None
+
+    def take_all(self) -> list[Job]:
+        """Every job that can be claimed now."""
+        return list(iter(self.next, None))
+
+    @property
+    def waiting(self) -> bool:
+        """Whether jobs held by other runners are not settled yet."""
+        return bool(self._watched)
+
+    def poll(self) -> None:
+        """Look at the watched jobs again at the next :meth:`next`."""
+        self._todo.extend(reversed(self._watched))
+        self._watched = []
+
+    def wait(self) -> None:
+        """Sleep :data:`POLL_S`, then :meth:`poll`."""
+        time.sleep(POLL_S)
+        self.poll()
+
+    def _failure(self, job: Job) -> str:
+        errors = {(k, s): e for k, s, e in self.store.failures(self.experiment)}
+        error = errors.get((job.setting.key, job.seed), "failed")
+        return f"{error} (in another runner sharing the database)"
+
+
+def _run_dask(feed: _Feed, client: Any, handle: Callable[[TrialOutcome | Failure], None]) -> None:
+    """Claim every job that can be claimed and run them on Dask, until none is left."""
+    from lap3.runner.dask_backend import run_on_dask
+
+    while True:
+        jobs = feed.take_all()
+        if jobs:
+            run_on_dask(jobs, client, handle, _safe_trial)
+        elif feed.waiting:
+            feed.wait()
+        else:
+            return
+
+
+def _run_pool(feed: _Feed, workers: int,
               handle: Callable[[TrialOutcome | Failure], None]) -> None:
-    """Run ``jobs`` on ``workers`` spawned processes, at most ``workers`` in flight (so an
-    interrupt leaves no queued trial behind). A worker that dies (a crash, the OOM killer)
-    fails only the trials in flight: a fresh pool takes the rest."""
-    preload = _preload_modules([j.setting for j in jobs])
+    """Run the feed's jobs on ``workers`` spawned processes, at most ``workers`` in flight (so
+    an interrupt leaves no queued trial behind, and other runners can claim the rest). A worker
+    that dies (a crash, the OOM killer) fails only the trials in flight: a fresh pool takes the
+    rest."""
+    preload = _preload_modules(feed.settings)
     ctx = multiprocessing.get_context("spawn")
-    todo = list(reversed(jobs))
+    unsent: list[Job] = []  # claimed, not yet submitted (the pool broke)
+    finished = False
     with single_threaded_env():
-        while todo:
+        while not finished:
             pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
                                        initializer=_init_worker, initargs=(preload,))
             inflight: dict[Future[TrialOutcome | Failure], Job] = {}
             try:
-                while todo or inflight:
-                    while todo and len(inflight) < workers:
-                        job = todo.pop()
+                while True:
+                    while len(inflight) < workers:
+                        job = unsent.pop() if unsent else feed.next()
+                        if job is None:
+                            break
                         try:
                             inflight[pool.submit(_safe_trial, job)] = job
                         except BrokenProcessPool:
-                            todo.append(job)
+                            unsent.append(job)
                             break
                     if not inflight:
-                        break  # broken before anything ran: start a fresh pool
-                    done, _ = wait(inflight, return_when=FIRST_COMPLETED)
+                        if unsent:
+                            break  # broken before anything ran: start a fresh pool
+                        if not feed.waiting:
+                            finished = True
+                            break
+                        feed.wait()
+                        continue
+                    done, _ = wait(inflight, timeout=POLL_S if feed.waiting else None,
+                                   return_when=FIRST_COMPLETED)
+                    if feed.waiting:
+                        feed.poll()
                     for fut in done:
                         job = inflight.pop(fut)
                         try:

@@ -4,10 +4,10 @@ An :class:`Experiment` is a grid of :class:`Setting` s (task x method x budget),
 number of seeded trials by :mod:`lap3.runner.execute` and printed by :mod:`lap3.runner.report`
 as the paper's table: one row per method, one column per task.
 
-Tasks are built by :func:`make_objective` through a table of *task families*, so later task
-families (navigation, MiniGrid, ...) plug in with :func:`register_task_family` without touching
-the runner. A *seeded* family builds one task instance per trial seed (planning: trial i is
-environment seed i); an experiment of ``kind="plan"`` reports success rates and returns.
+Tasks are built by :func:`lap3.tasks.make_task` (the task families of
+:mod:`lap3.tasks.registry`), so a new family plugs in without touching the runner. A *seeded*
+family builds one task instance per trial seed (planning: trial i is environment seed i); an
+experiment of ``kind="plan"`` reports success rates and returns.
 """
 
 from __future__ import annotations
@@ -15,28 +15,15 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any
 
-from lap3.space import Space
+from lap3.tasks.registry import TASK_FAMILIES, available_tasks, register_task_family, task_family
+
+__all__ = ["TASK_FAMILIES", "available_tasks", "register_task_family", "task_family"]  # re-exported
 
 OptionItems = tuple[tuple[str, Any], ...]
-
-
-class Objective(Protocol):
-    """What the runner needs from a task: a vectorised objective, its space and optimum."""
-
-    @property
-    def space(self) -> Space:
-        """The search space."""
-
-    @property
-    def optimum(self) -> float | None:
-        """The minimum value (for regret), or None when unknown."""
-
-    def __call__(self, X: Any) -> Any:
-        """Values of a batch ``X`` of shape (n, D), shape (n,)."""
 
 
 def _freeze(items: Mapping[str, Any] | Iterable[tuple[str, Any]] | None, what: str) -> OptionItems:
@@ -66,7 +53,7 @@ class Setting:
     """One cell of an experiment's table: a method with a budget on a task.
 
     Attributes:
-        task: Task name, resolved by :func:`make_objective` (e.g. ``"ackley"``).
+        task: Task name, resolved by :func:`lap3.tasks.make_task` (e.g. ``"ackley"``).
         task_kwargs: Arguments of the task factory, e.g. ``(("dim", 20),)``.
         method: Registered optimiser name (see :func:`lap3.available_methods`).
         options: Method options as sorted ``(key, value)`` pairs (JSON values).
@@ -221,94 +208,6 @@ class Experiment:
 
 
 # -- task families ---------------------------------------------------------------------------
-@dataclass(frozen=True)
-class TaskFamily:
-    """A source of tasks: ``names()`` lists them, ``make(name, **kwargs)`` builds one; a
-    ``seeded`` family's ``make(name, seed=..., **kwargs)`` builds the instance of a trial seed."""
-
-    names: Callable[[], list[str]]
-    make: Callable[..., Objective]
-    seeded: bool = False
-
-
-def _synthetic_names() -> list[str]:
-    from lap3.tasks.synthetic import available_tasks
-
-    return list(available_tasks())
-
-
-def _synthetic_make(name: str, **kwargs: Any) -> Objective:
-    from lap3.tasks.synthetic import get_task
-
-    task: Objective = get_task(name, **kwargs)
-    return task
-
-
-TASK_FAMILIES: dict[str, TaskFamily] = {"synthetic": TaskFamily(_synthetic_names, _synthetic_make)}
-
-
-def register_task_family(name: str, names: Callable[[], list[str]],
-                         make: Callable[..., Objective], *, seeded: bool = False) -> None:
-    """Make the tasks of a family available to :func:`make_objective` and experiments.
-
-    ``make`` must be a module-level function: worker processes re-import its module. With
-    ``seeded=True`` it is called with the trial's seed as ``seed=`` (an environment seed).
-    ``names`` may raise ImportError when the family's optional dependencies are missing.
-    """
-    TASK_FAMILIES[name] = TaskFamily(names, make, seeded)
-
-
-def _family_names(fam: TaskFamily) -> list[str]:
-    try:
-        return fam.names()
-    except ImportError:  # a family whose optional dependencies are missing
-        return []
-
-
-def available_tasks() -> dict[str, list[str]]:
-    """Task names by family, e.g. ``{"synthetic": ["ackley", ...]}``."""
-    return {f: sorted(_family_names(fam)) for f, fam in TASK_FAMILIES.items()}
-
-
-def task_family(task_name: str) -> TaskFamily:
-    """The family that provides ``task_name``.
-
-    Raises:
-        ValueError: for an unknown task, listing the known ones.
-    """
-    missing = []
-    for fname, fam in TASK_FAMILIES.items():
-        try:
-            if task_name in fam.names():
-                return fam
-        except ImportError as exc:
-            missing.append(f"{fname} ({exc})")
-    known = sorted(n for names in available_tasks().values() for n in names)
-    note = f"; unavailable task families: {', '.join(missing)}" if missing else ""
-    raise ValueError(f"task: unknown task {task_name!r}; "
-                     f"choose from {', '.join(known) or '(none)'}{note}")
-
-
-def make_objective(task_name: str, seed: int | None = None, **kwargs: Any) -> Objective:
-    """Build a task by name, e.g. ``make_objective("ackley", dim=20)``.
-
-    Args:
-        task_name: The task.
-        seed: The trial seed, passed to seeded families (default 0); others ignore it.
-        **kwargs: Task arguments.
-
-    Raises:
-        ValueError: for an unknown task or bad task arguments.
-    """
-    fam = task_family(task_name)
-    if fam.seeded:
-        kwargs = {**kwargs, "seed": 0 if seed is None else int(seed)}
-    try:
-        return fam.make(task_name, **kwargs)
-    except TypeError as exc:
-        raise ValueError(f"task {task_name!r}: bad arguments {kwargs}: {exc}") from exc
-
-
 # -- experiment registry ---------------------------------------------------------------------
 _EXPERIMENTS: dict[str, Experiment] = {}
 

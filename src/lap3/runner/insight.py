@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from lap3.optimizers.lap3 import LaP3
-from lap3.runner.experiments import Experiment, make_objective
+from lap3.runner.experiments import Experiment
 from lap3.runner.report import _import_matplotlib, _slug
 from lap3.runner.rerun import (
     Rerun,
@@ -31,6 +31,7 @@ from lap3.runner.rerun import (
 )
 from lap3.runner.store import ResultStore, TrialRecord
 from lap3.space import FloatArray
+from lap3.tasks.registry import make_task
 
 MAX_WALL_S = 120.0
 """Default limit on a trial's stored wall seconds for it to be re-run."""
@@ -88,7 +89,7 @@ def _contours(record: TrialRecord) -> Callable[[FloatArray], FloatArray] | None:
     """The trial's objective as f(X (n, 2)) -> (n,) for contour lines, or None."""
     job = job_from_record(record)
     s = job.setting
-    task: Any = make_objective(s.task, seed=job.seed, **dict(s.task_kwargs))
+    task: Any = make_task(s.task, seed=job.seed, **dict(s.task_kwargs))
     if not bool(getattr(task, "vectorized", True)) or not hasattr(task, "space"):
         return None
 

@@ -10,26 +10,24 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
-from lap3.runner.execute import TASK_LATENT
-from lap3.runner.experiments import (
-    Experiment,
-    Reference,
-    Setting,
-    grid,
-    register_experiment,
-    register_task_family,
-)
-from lap3.tasks.nav import (
-    ACTION_CORR,
-    NAV_TASKS,
-    RECOMMENDED_LAP3,
-    SIGMA_INIT,
-    lamcts_preset,
-    make_nav_task,
-    nav_task_names,
-    paper_lap3,
-)
-from lap3.tasks.nav_policy import make_policy_task, policy_task_names
+from lap3.optimizers.presets import ACTION_CORR, lamcts_options, lap3_options
+from lap3.optimizers.presets import SIGMA_INIT as _SIGMA_INIT
+from lap3.planning.episode import TASK_LATENT
+from lap3.runner.experiments import Experiment, Reference, Setting, grid, register_experiment
+from lap3.tasks.nav import NAV_TASKS
+
+SIGMA_INIT = _SIGMA_INIT["nav"]
+RECOMMENDED_LAP3 = lap3_options("recommended", "nav")
+
+
+def paper_lap3(task: str) -> dict[str, Any]:
+    """The paper's LaP3 on navigation task ``task`` (:mod:`lap3.optimizers.presets`)."""
+    return lap3_options("paper", "nav", task)
+
+
+def lamcts_preset(task: str) -> dict[str, Any]:
+    """LaMCTS tuned like LaP3 on navigation task ``task`` (:mod:`lap3.optimizers.presets`)."""
+    return lamcts_options("nav", task)
 
 # Row labels as the paper writes them; rows in the paper's order.
 PAPER_METHODS: tuple[tuple[str, str, Mapping[str, Any]], ...] = (
@@ -80,7 +78,6 @@ register_experiment(Experiment(
 
 
 # -- navigation (appendix H.1): trial i = environment seed i, success % over trials ---------
-register_task_family("nav", nav_task_names, make_nav_task, seeded=True)
 
 NAV_BUDGET = 2000
 NAV_TRIALS = 256  # the paper's; `lap3 bench table5 --trials 32` for a quicker estimate
@@ -232,7 +229,6 @@ register_experiment(Experiment(
     kind="plan",
 ))
 
-register_task_family("nav-policy", policy_task_names, make_policy_task, seeded=True)
 
 register_experiment(Experiment(
     name="table10",

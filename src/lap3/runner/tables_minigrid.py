@@ -12,15 +12,20 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from lap3.envs.minigrid_tasks import TASKS
-from lap3.runner.experiments import Experiment, Reference, Setting, register_experiment, register_task_family
-from lap3.tasks.minigrid import ABLATIONS, make_minigrid_task, method_preset, minigrid_task_names
+from lap3.optimizers.presets import preset
+from lap3.runner.experiments import Experiment, Reference, Setting, register_experiment
+from lap3.tasks.minigrid import ABLATIONS
 
 MINIGRID_TASKS = tuple(TASKS)
 MINIGRID_BUDGET = 2000
 MINIGRID_TRIALS = 256  # the paper's; `--trials 64` for the benchmark's estimate
 _SOURCE = "appendix, table {}: mean return over 256 trials"
 
-register_task_family("minigrid", minigrid_task_names, make_minigrid_task, seeded=True)
+
+
+def method_preset(method: str) -> dict[str, Any]:
+    """The paper's options of ``method`` on the MiniGrid tasks (:mod:`lap3.optimizers.presets`)."""
+    return preset("paper", method, "minigrid").method
 
 Row = tuple[str, str, Mapping[str, Any], Mapping[str, Any]]
 """``(row label, method, options, task kwargs)``."""

@@ -19,6 +19,7 @@ import cma
 import numpy as np
 from numpy.typing import NDArray
 
+from lap3._numerics import mean_std
 from lap3.samplers.base import LeafContext, _in_region
 from lap3.space import FloatArray, Space
 
@@ -59,12 +60,21 @@ class CMAStream:
             # generation told before the next is asked; CSA allows generations in flight.
             "AdaptSigma": cma.sigma_adaptation.CMAAdaptSigmaCSA,
         }
+        self._maxstd: float | None = None
         if space.lower is not None and space.upper is not None:
             opts["bounds"] = [space.lower.tolist(), space.upper.tolist()]
+            if space.dim == 1:
+                # pycma caps each std at a third of the bound range by rescaling a diagonal
+                # that does not exist in 1-D ("not yet initialized (dimension needed)"); the
+                # same cap is applied to sigma after each tell instead.
+                opts["maxstd"] = np.inf
+                self._maxstd = float(space.upper[0] - space.lower[0]) / 3.0
         if popsize is not None:
             opts["popsize"] = int(popsize)
         if options:
             opts.update(options)
+            if "maxstd" in options:
+                self._maxstd = None
         x0 = np.asarray(x0, dtype=float)
         if space.lower is not None and space.upper is not None:
             # pycma rejects an initial mean on the boundary; keep it strictly inside.
@@ -140,6 +150,10 @@ class CMAStream:
                         # pycma insists on ask/tell alternation, so re-open the iteration.
                         self.es.ask()
                     self.es.tell(gen["raw"], gen["vals"].tolist())
+                if self._maxstd is not None:
+                    std = float(self.es.stds[0])
+                    if std > self._maxstd:
+                        self.es.sigma *= self._maxstd / std
                 self.n_generations += 1
                 del self._gens[g]
 
@@ -157,7 +171,7 @@ def warm_start(X: FloatArray, utility: FloatArray, top_k: int, sigma_mult: float
     w = np.log(k + 0.5) - np.log(np.arange(1, k + 1))
     w /= w.sum()
     mean = w @ top
-    spread = float(top.std(axis=0).mean()) if k >= 2 else 0.0
+    spread = float(mean_std(top)[1].mean()) if k >= 2 else 0.0  # no overflow near 1e308
     if spread <= 0:
         spread = fallback_sigma
     return mean, max(sigma_min, spread) * sigma_mult

@@ -1,4 +1,4 @@
-"""MiniGrid planning tasks as objectives over action logits (SPEC 2.2; appendix tables 13, 17, 19).
+"""MiniGrid planning tasks as objectives over action logits (docs/tasks.md §8; appendix tables 13, 17, 19).
 
 :class:`MiniGridObjective` turns a task and an environment seed into a batched objective over
 flattened logits x in R^(H*6): each step's action is the argmax of its 6 logits
@@ -8,7 +8,8 @@ returned with the returns (LaP3 partitions on them, ``latent="features"``; see
 :attr:`MiniGridObjective.partition_latent`):
 
 * ``"cnn"`` (default): the random 3-D CNN with average pooling over the full-grid symbolic frames
-  every 10 steps (SPEC 2.2; :class:`lap3.latents.grid_cnn.GridCNN`, weights seeded by the episode seed);
+  every 10 steps (docs/tasks.md §8; :class:`lap3.latents.grid_cnn.GridCNN`, weights seeded by the
+  episode seed);
 * ``"frames"``: those frames themselves, flattened (zero after an early end);
 * ``"none"``: no features (partition on x: the "-nolatent" ablation of table 17).
 
@@ -18,7 +19,8 @@ The search space is unbounded with prior N(0, 1): the authors' sigma_init = 1 of
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from pathlib import Path
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -28,11 +30,6 @@ SIGMA_INIT = 1.0
 """Prior standard deviation of every logit (the authors' sigma_init off MiniWorld)."""
 LATENTS = ("cnn", "frames", "none")
 
-PAPER_LAP3: dict[str, Any] = dict(
-    n_init=50, leaf_size=20, repartition_every=50, repartition_growth=0.0, cp=2.0, ucb="sqrt",
-    normalize=False, node_value="max", latent="features", sigma_min=1.0, persist=False)
-"""LaP3 as the authors ran it on MiniGrid (SPEC 2.2: budget 2000, Cp 2; the MiniWorld settings)."""
-
 ABLATIONS: dict[str, dict[str, Any]] = {
     "mean": {"node_value": "mean"},  # table 13
     "nolatent": {"latent": "x"},  # table 17 (with the objective's latent="none")
@@ -41,16 +38,6 @@ ABLATIONS: dict[str, dict[str, Any]] = {
     "phih": {"sampling_latent": "realnvp", "flow_steps": 10},
 }
 """LaP3's MiniGrid ablations (appendix tables 13, 17, 19), as option overrides."""
-
-
-def method_preset(method: str) -> dict[str, Any]:
-    """Options of ``method`` on the MiniGrid tasks: LaP3 :data:`PAPER_LAP3`, CEM, CMA-ES, iCEM
-    and MPPI sigma :data:`SIGMA_INIT`, nothing for the others."""
-    if method == "lap3":
-        return dict(PAPER_LAP3)
-    if method in ("cem", "cmaes", "icem", "mppi"):
-        return {"sigma": SIGMA_INIT}
-    return {}
 
 
 @dataclass(eq=False)
@@ -63,6 +50,8 @@ class MiniGridObjective:
         latent: ``"cnn"``, ``"frames"`` or ``"none"`` (see the module).
         horizon: The episode length H; x has H * 6 coordinates.
     """
+
+    family: ClassVar[str] = "minigrid"
 
     task: str
     seed: int = 0
@@ -171,7 +160,7 @@ class MiniGridObjective:
                 break
         return np.asarray(cells, dtype=int)
 
-    def plot(self, plan: Any, path: str, title: str = "") -> None:
+    def plot(self, plan: Any, path: str | Path, title: str = "") -> Path:
         """Draw the episode's start (``minigrid``'s own rendering) with the plan's path as a PNG.
 
         Raises:
@@ -194,7 +183,7 @@ class MiniGridObjective:
         ax.plot(*xy[-1], "*", color="yellow", ms=14)
         ax.set_axis_off()
         ax.set_title(title or f"{self.task} seed {self.seed}")
-        save_figure(fig, path)
+        return save_figure(fig, path)
 
 
 def minigrid_task_names() -> list[str]:
@@ -205,7 +194,3 @@ def minigrid_task_names() -> list[str]:
 
     return list(TASKS)
 
-
-def make_minigrid_task(name: str, seed: int = 0, latent: str = "cnn") -> MiniGridObjective:
-    """Task factory for the runner: the episode of environment ``seed``."""
-    return MiniGridObjective(name, seed, latent)

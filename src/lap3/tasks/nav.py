@@ -1,13 +1,13 @@
-"""Navigation planning tasks as objectives (SPEC 2.1; appendix H.1) and the paper's presets.
+"""Navigation planning tasks as objectives (appendix H.1; docs/tasks.md) and the paper's presets.
 
-:func:`nav_objective` turns a task name and an environment seed into a batched objective over
+:class:`NavObjective` turns a task name and an environment seed into a batched objective over
 flattened action sequences x in R^(H*2): ``objective(X (B, H*2)) -> (returns (B,), features)``.
 Each candidate is rolled out from the episode's initial state by the vectorised simulator
 (:mod:`lap3.envs.nav.sim`); the features feeding LaP3's partition latent are
 
 * ``"cnn"``: top-down frames every 20 steps (:func:`lap3.envs.nav.render.rollout_frames`)
   through the paper's untrained random CNN, seeded by the environment seed
-  (:class:`lap3.latents.nav_cnn.CNNFeaturizer`, 960 values; encoded once per rollout, SPEC 5);
+  (:class:`lap3.latents.nav_cnn.CNNFeaturizer`, 960 values; encoded once per rollout, docs/pitfalls.md §6);
 * ``"cnn-authors"``: the poses the same frames are drawn from
   (:func:`lap3.envs.nav.render.pose_features`), for the authors' latent CNN(|frames - batch
   mean|), which re-renders and re-encodes every sample at each rebuild (the paper's exact
@@ -18,14 +18,15 @@ Each candidate is rolled out from the episode's initial state by the vectorised 
 The simulator, renderer and CNN are imported on first use, so this module (and the runner that
 registers its task family) imports without them.
 
-The search space is unbounded with prior N(0, 8^2 I): the authors' sigma_init = 8 for MiniWorld
-(SPEC 1, step 1). The presets below give each method's options for these tasks.
+The search space is unbounded with prior N(0, 8^2 I): the authors' sigma_init = 8 for MiniWorld.
+The methods' settings for these tasks are the presets of :mod:`lap3.optimizers.presets`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from pathlib import Path
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -35,80 +36,13 @@ NAV_TASKS = ("MazeS3", "FourRooms", "SelectObj")
 SIGMA_INIT = 8.0
 """Prior standard deviation of every action coordinate (authors: sigma_init 8 on MiniWorld)."""
 FRAME_EVERY = 20
-"""Steps between frames for the latent (SPEC 2.1)."""
+"""Steps between frames for the latent (docs/tasks.md §6)."""
 LATENTS = ("cnn", "cnn-authors", "positions", "none")
 
-PAPER_CP = {"MazeS3": 2.0, "FourRooms": 2.0, "SelectObj": 4.0}
-"""The authors' Cp per task (appendix F.5: 2, and 4 for SelectObj)."""
-
-PAPER_LAP3: dict[str, Any] = dict(
-    n_init=50, leaf_size=20, repartition_every=50, repartition_growth=0.0, cp=2.0, ucb="sqrt",
-    normalize=False, node_value="max", latent="features", sigma_min=1.0, persist=False)
-"""LaP3 as the authors ran it on MiniWorld (cp: use :func:`paper_lap3` for SelectObj's 4)."""
-
-RECOMMENDED_LAP3: dict[str, Any] = {**PAPER_LAP3, "persist": False, "normalize": True, "cp": 0.5}
-"""lap3's setting for these tasks: the authors' fresh warm-started CMA-ES draw per selection, values
-normalised by their observed range so one Cp serves every task (Cp 0.5, from a 4-seed check).
-Persistent CMA-ES runs (``persist=True``) were measured worse here: in 432-500 dimensions with
-2000 rollouts a run's step size hardly shrinks, while the warm start from a leaf's best samples
-refines around them (16 seeds, CNN latent: FourRooms 0 % with persist vs 62.5 % without)."""
-
-ACTION_CORR = 0.9
-"""Correlation of consecutive actions in the search coordinates of the ``"recommended"`` planning
-preset (:class:`lap3.planning.action_noise.AR1Actions`, a Planner option). With white-noise coordinates
-(the paper's) a random plan is a random walk that rarely leaves the start's neighbourhood; with
-rho = 0.9 every method measured (LaP3, CEM, CMA-ES; 8 seeds each) solved all three tasks."""
-
-BASELINE_SIGMAS = (1.0, 2.0, 4.0, 8.0)
-"""The sigma grid of appendix G for CEM and CMA-ES."""
-
-
-def paper_lap3(task: str) -> dict[str, Any]:
-    """:data:`PAPER_LAP3` with the authors' Cp for ``task``."""
-    return {**PAPER_LAP3, "cp": PAPER_CP[_check_task(task)]}
-
-
-def lamcts_preset(task: str) -> dict[str, Any]:
-    """LaMCTS "tuned similarly to" LaP3 (appendix G): the authors' tree settings and Cp, on top
-    of LaMCTS's own mean UCB, partition on x and region-restricted CMA-ES."""
-    return dict(n_init=50, leaf_size=20, cp=PAPER_CP[_check_task(task)], ucb="sqrt",
-                normalize=False, sigma_min=1.0)
-
-
-def method_preset(method: str, task: str, preset: str = "paper") -> dict[str, Any]:
-    """Options of ``method`` on a navigation task.
-
-    Args:
-        method: ``"lap3"``, ``"lamcts"``, ``"cem"``, ``"cmaes"``, ``"random"`` or any other
-            registered name (which gets no options).
-        task: One of :data:`NAV_TASKS`.
-        preset: For LaP3: ``"paper"`` (:func:`paper_lap3`) or ``"recommended"``
-            (:data:`RECOMMENDED_LAP3`).
-
-    Raises:
-        ValueError: for an unknown task or preset.
-    """
-    _check_task(task)
-    if preset not in ("paper", "recommended"):
-        raise ValueError(f"preset: expected 'paper' or 'recommended', got {preset!r}")
-    if method == "lap3":
-        return dict(RECOMMENDED_LAP3) if preset == "recommended" else paper_lap3(task)
-    if method == "lamcts":
-        return lamcts_preset(task)
-    if method in ("cem", "cmaes", "icem", "mppi"):
-        return {"sigma": SIGMA_INIT}
-    return {}
-
-
-def planner_options(preset: str = "paper") -> dict[str, Any]:
-    """Options of the :class:`~lap3.planning.planner.Planner` itself for a preset (any method).
-
-    ``"paper"``: none (the actions are searched directly); ``"recommended"``: search
-    AR(1)-correlated coordinates, ``action_corr`` = :data:`ACTION_CORR`.
-    """
-    if preset not in ("paper", "recommended"):
-        raise ValueError(f"preset: expected 'paper' or 'recommended', got {preset!r}")
-    return {"action_corr": ACTION_CORR} if preset == "recommended" else {}
+SUCCESS_RULES = ("paper", "strict")
+"""``"paper"``: the goal counts when the centre distance is below r_box + r_agent + 1.1 step
+(appendix H.1, as MiniWorld), even through a wall; ``"strict"``: only with no wall between the
+agent's and the goal's centres."""
 
 
 def _check_task(task: str) -> str:
@@ -127,7 +61,10 @@ class NavObjective:
     Attributes:
         task: Task name.
         seed: Environment seed (trial i uses seed i).
-        latent: ``"cnn"``, ``"positions"`` or ``"none"``.
+        latent: ``"cnn"``, ``"cnn-authors"``, ``"positions"`` or ``"none"``.
+        sigma0: Prior standard deviation of every action coordinate.
+        success: The success rule, ``"paper"`` or ``"strict"`` (see :data:`SUCCESS_RULES`); the
+            strict rule also decides when a rollout ends and is rewarded.
         layout: The episode's :class:`~lap3.envs.nav.layouts.NavLayout`.
         sim: Its :class:`~lap3.envs.nav.sim.NavSim`.
         horizon: Episode length H (the plan's number of steps).
@@ -135,10 +72,13 @@ class NavObjective:
         space: Unbounded, prior N(0, sigma0^2 I) over the H*2 action coordinates.
     """
 
+    family: ClassVar[str] = "nav"
+
     task: str
-    seed: int
+    seed: int = 0
     latent: str = "cnn"
     sigma0: float = SIGMA_INIT
+    success: str = "paper"
     layout: Any = field(init=False)
     sim: Any = field(init=False)
     featurizer: Any = field(init=False, default=None)
@@ -150,11 +90,13 @@ class NavObjective:
         _check_task(self.task)
         if self.latent not in LATENTS:
             raise ValueError(f"latent: expected one of {', '.join(LATENTS)}, got {self.latent!r}")
+        if self.success not in SUCCESS_RULES:
+            raise ValueError(f"success: expected one of {', '.join(SUCCESS_RULES)}, got {self.success!r}")
         from lap3.envs.nav.layouts import make_layout
         from lap3.envs.nav.sim import NavSim
 
         self.layout = make_layout(self.task, self.seed)
-        self.sim = NavSim(self.layout)
+        self.sim = NavSim(self.layout, strict=self.success == "strict")
         if self.latent == "cnn":
             from lap3.latents.nav_cnn import CNNFeaturizer
 
@@ -235,39 +177,17 @@ class NavObjective:
         ro = self.rollout(self.actions(plan)[:1])
         return np.asarray(ro.positions[0][ro.alive[0]], dtype=float)
 
+    def plot(self, plan: Any, path: str | Path, title: str = "") -> Path:
+        """Draw the executed plan over the layout as a PNG (needs matplotlib)."""
+        from lap3.envs.nav.render import plot_path
 
-def nav_objective(task: str, seed: int, latent: str = "cnn",
-                  sigma0: float = SIGMA_INIT) -> tuple[NavObjective, dict[str, Any]]:
-    """A navigation task's objective for environment ``seed``.
-
-    Args:
-        task: ``"MazeS3"`` (H 216), ``"FourRooms"`` (250) or ``"SelectObj"`` (200).
-        seed: Environment seed.
-        latent: Features returned with the returns: ``"cnn"``, ``"positions"`` or ``"none"``.
-        sigma0: Prior standard deviation of the space.
-
-    Returns:
-        ``(objective, space_info)``: ``objective(X (B, H*2)) -> (returns (B,), features)``, and
-        a dict with ``space``, ``dim``, ``horizon``, ``action_dim``, ``sigma0`` and ``layout``.
-
-    Raises:
-        ValueError: for an unknown task or latent.
-        ImportError: when the navigation simulator (or, for ``"cnn"``, the renderer) is missing.
-    """
-    obj = NavObjective(task, seed, latent, sigma0)
-    info = {"space": obj.space, "dim": obj.dim, "horizon": obj.horizon,
-            "action_dim": obj.action_dim, "sigma0": obj.sigma0, "layout": obj.layout}
-    return obj, info
+        return plot_path(self.layout, self.path(plan), path, title=title or None)
 
 
-# -- the runner's task family (see lap3.runner.experiments.register_task_family) --------------
+# -- the task family (see lap3.tasks.registry) -------------------------------------------------
 def nav_task_names() -> list[str]:
     """The navigation tasks, when the simulator is importable (else ImportError)."""
     import lap3.envs.nav.sim  # noqa: F401
 
     return list(NAV_TASKS)
 
-
-def make_nav_task(name: str, seed: int = 0, latent: str = "cnn") -> NavObjective:
-    """Task factory for the runner: the episode of environment ``seed``."""
-    return NavObjective(name, seed, latent)

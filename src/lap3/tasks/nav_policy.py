@@ -3,7 +3,7 @@
 Appendix F.4 runs "essentially the original LaMCTS adapted to path planning": instead of an
 open-loop action sequence, LaMCTS searches "the parameters of a linear policy for outputting
 actions given states", "featurizing with the same randomly initialized CNN as LaP3". Here
-:class:`NavPolicyObjective` turns a navigation episode (SPEC 2.1, appendix H.1) into a batched
+:class:`NavPolicyObjective` turns a navigation episode (appendix H.1; docs/tasks.md §1) into a batched
 objective over flattened policy weights::
 
     x (P,) = W.ravel(),  W (k + 1, 2),   a_t = [phi(s_t), 1] @ W,   P = 2 (k + 1)
@@ -42,14 +42,14 @@ Both feature vectors have norm about 1 ("cnn", by the scaling) to 1.7 ("state": 
 plus the position in [-1, 1]^2), so a unit-variance weight vector gives pre-tanh actions of
 standard deviation about 1.4-2 (features and bias): the prior's policies range from gentle to
 saturated steering (tanh saturates beyond about 2), and the LaMCTS preset's CMA-ES step-size floor
-(``sigma_min=1``) is on the same scale. The open-loop tasks' sigma 8 (SPEC 1) is for raw actions,
-not for weights.
+(``sigma_min=1``) is on the same scale. The open-loop tasks' sigma 8 (docs/algorithm.md §2) is for
+raw actions, not for weights.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -64,7 +64,7 @@ _CALIBRATION_HEADINGS = 16
 
 
 def nav_transition(layout: Any, pos: FloatArray, actions: FloatArray) -> FloatArray:
-    """The simulator's move rule for B independent agents (SPEC 2.1).
+    """The simulator's move rule for B independent agents (docs/tasks.md §1).
 
     Proposes (dx, dz) = s (tanh(a1), tanh(a0)) and rejects the whole step where the agent disc
     would hit a wall or a box, with the same floating-point operations as
@@ -368,13 +368,6 @@ class NavPolicyObjective:
         return actions[0]
 
 
-def nav_policy_objective(task: str, seed: int, features: str = "state",
-                         sigma0: float = POLICY_SIGMA) -> tuple[NavPolicyObjective, dict[str, Any]]:
-    """:class:`NavPolicyObjective` and a space-info dict (``space``, ``dim``, ``n_features``, ``horizon``)."""
-    obj = NavPolicyObjective(task, seed, features, sigma0)
-    return obj, {"space": obj.space, "dim": obj.dim, "n_features": obj.n_features, "horizon": obj.horizon}
-
-
 @dataclass(eq=False)
 class PolicySearchTask:
     """:class:`NavPolicyObjective` in the runner's planning-trial protocol (appendix table 10).
@@ -383,6 +376,8 @@ class PolicySearchTask:
     ``action_dim`` = 1), so a planning trial (the :class:`~lap3.planning.planner.Planner`, budget, seed,
     success metrics) searches policy weights with any registered optimiser.
     """
+
+    family: ClassVar[str] = "nav-policy"
 
     task: str
     seed: int = 0
@@ -393,6 +388,18 @@ class PolicySearchTask:
 
     def __post_init__(self) -> None:
         self.objective = NavPolicyObjective(self.task, self.seed, features=self.features)
+
+    @classmethod
+    def from_name(cls, name: str, seed: int = 0, features: str = "cnn") -> PolicySearchTask:
+        """The task registered as ``"MazeS3-policy"`` etc. (see :mod:`lap3.tasks.registry`)."""
+        if not isinstance(name, str) or not name.endswith("-policy"):
+            raise ValueError(f"task: expected a name like 'MazeS3-policy', got {name!r}")
+        return cls(name[: -len("-policy")], seed, features)
+
+    @property
+    def partition_latent(self) -> str:
+        """The policy's return has no features: partition on the weights."""
+        return "x"
 
     @property
     def horizon(self) -> int:
@@ -428,9 +435,3 @@ def policy_task_names() -> list[str]:
 
     return [f"{t}-policy" for t in NAV_TASKS]
 
-
-def make_policy_task(name: str, seed: int = 0, features: str = "cnn") -> PolicySearchTask:
-    """Task factory for the runner: ``"MazeS3-policy"`` etc."""
-    if not name.endswith("-policy"):
-        raise ValueError(f"task: expected a name like 'MazeS3-policy', got {name!r}")
-    return PolicySearchTask(name[: -len("-policy")], seed, features)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -93,6 +94,8 @@ class SyntheticTask:
         optimum: The minimum value (0 for all built-in functions), for regret f - f*.
     """
 
+    family: ClassVar[str] = "synthetic"
+
     name: str
     dim: int
     lower: float
@@ -107,6 +110,24 @@ class SyntheticTask:
             raise ValueError(f"dim: {self.name} needs dim >= {spec.min_dim}, got {self.dim}")
         if not float(self.lower) < float(self.upper):
             raise ValueError(f"bounds: expected lower < upper, got {self.lower} and {self.upper}")
+
+    @classmethod
+    def named(cls, name: str, dim: int, seed: int | None = None) -> SyntheticTask:
+        """The synthetic task ``name`` (see :func:`available_tasks`) in ``dim`` dimensions on
+        its standard box (``seed`` is ignored: the function is fixed).
+
+        Raises:
+            ValueError: for an unknown name or a dimension the function does not support.
+        """
+        if not isinstance(name, str):
+            raise ValueError(f"name: expected a string, got {name!r}")
+        spec = _spec(name.lower())
+        return cls(name.lower(), dim, spec.lower, spec.upper)
+
+    @property
+    def vectorized(self) -> bool:
+        """The function takes a batch."""
+        return True
 
     def __call__(self, X: ArrayLike) -> FloatArray:
         """Values of a batch X of shape (n, dim) as shape (n,); a point (dim,) gives a 0-d array."""
@@ -137,14 +158,3 @@ class SyntheticTask:
         """f - f* for values of this task."""
         return np.asarray(values, dtype=float) - self.optimum
 
-
-def get_task(name: str, dim: int) -> SyntheticTask:
-    """The synthetic task ``name`` (see :func:`available_tasks`) in ``dim`` dimensions.
-
-    Raises:
-        ValueError: for an unknown name or a dimension the function does not support.
-    """
-    if not isinstance(name, str):
-        raise ValueError(f"name: expected a string, got {name!r}")
-    spec = _spec(name.lower())
-    return SyntheticTask(name.lower(), dim, spec.lower, spec.upper)

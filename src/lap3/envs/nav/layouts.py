@@ -1,7 +1,7 @@
-"""Geometry of the navigation tasks, generated deterministically per seed (SPEC 2.1).
+"""Geometry of the navigation tasks, generated deterministically per seed (appendix H.1; docs/tasks.md §2-§4).
 
 Coordinates are world (x, z), as in MiniWorld's floor plan. Actions move the agent by
-(dx, dz) = s * (tanh(a1), tanh(a0)) (SPEC 2.1: dz = s tanh(a0), dx = s tanh(a1)).
+(dx, dz) = s * (tanh(a1), tanh(a0)) (docs/tasks.md §1: dz = s tanh(a0), dx = s tanh(a1)).
 
 Walls are axis-aligned rectangles, outer boundary included. Goal boxes are obstacles too; as in
 MiniWorld (whose entities collide as discs of radius = half their horizontal diagonal), a box of
@@ -66,7 +66,9 @@ class NavLayout:
 
     @property
     def success_radius(self) -> float:
-        """Centre distance below which the goal counts as reached: r_box + r_agent + 1.1 s (SPEC 2.1)."""
+        """Centre distance below which the goal counts as reached: r_box + r_agent + 1.1 s.
+
+        The paper's centre-distance rule (appendix H.1; docs/tasks.md §5)."""
         return self.object_radius + AGENT_RADIUS + 1.1 * self.step_size
 
 
@@ -97,6 +99,29 @@ def disc_hits(points: FloatArray, walls: FloatArray, objects: FloatArray, r_obj:
         oz = z - objects[:, 1]
         hit |= (ox * ox + oz * oz < (radius + r_obj) ** 2).any(axis=1)
     return hit
+
+
+def wall_between(points: FloatArray, target: FloatArray, walls: FloatArray) -> BoolArray:
+    """Whether the segment from each of ``points`` (B, 2) to ``target`` (2,) crosses the
+    interior of a wall rectangle (K, 4) (slab clipping, Liang-Barsky); grazing a wall's edge or
+    corner does not count. The strict success rule: no wall between agent and goal.
+    """
+    p = np.asarray(points, dtype=np.float64)
+    d = np.asarray(target, dtype=np.float64)[None, :] - p  # (B, 2)
+    t_in = np.zeros((len(p), len(walls)))
+    t_out = np.ones((len(p), len(walls)))
+    inside: BoolArray = np.ones((len(p), len(walls)), dtype=bool)
+    for ax, (lo, hi) in enumerate(((0, 2), (1, 3))):
+        da = d[:, ax : ax + 1]
+        pa = p[:, ax : ax + 1]
+        par = da == 0.0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            a = (walls[:, lo] - pa) / da
+            b = (walls[:, hi] - pa) / da
+        t_in = np.where(par, t_in, np.maximum(t_in, np.minimum(a, b)))
+        t_out = np.where(par, t_out, np.minimum(t_out, np.maximum(a, b)))
+        inside = inside & (~par | ((pa > walls[:, lo]) & (pa < walls[:, hi])))
+    return np.asarray((inside & (t_out > t_in)).any(axis=1), dtype=bool)
 
 
 def _outer_walls(x0: float, z0: float, x1: float, z1: float) -> list[list[float]]:
@@ -211,7 +236,7 @@ def _select_obj(seed: int, rng: np.random.Generator) -> NavLayout:
 
 
 def make_layout(task: str, seed: int) -> NavLayout:
-    """Generate the layout of ``task`` for environment ``seed`` (SPEC 2.1, appendix H.1).
+    """Generate the layout of ``task`` for environment ``seed`` (appendix H.1; docs/tasks.md §2-§4).
 
     Deterministic: all randomness comes from ``numpy.random.default_rng(seed)``.
 

@@ -1,6 +1,6 @@
-"""Vectorised NumPy simulation of the navigation tasks (SPEC 2.1, appendix H.1).
+"""Vectorised NumPy simulation of the navigation tasks (appendix H.1; docs/tasks.md §1-§5).
 
-Rules (SPEC 2.1): an action (a0, a1) proposes (dx, dz) = s * (tanh(a1), tanh(a0)); if the agent
+Rules (docs/tasks.md §1): an action (a0, a1) proposes (dx, dz) = s * (tanh(a1), tanh(a0)); if the agent
 disc (radius 0.4) at the proposed position would intersect a wall rectangle or a box disc, the whole
 step is rejected and the agent stays. Heading is only drawn: after a step it is
 ``atan2(a0, a1)``, the angle of (a1, a0) measured from +x towards +z, updated even when the move is
@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from lap3.envs.nav.layouts import FloatArray, NavLayout, disc_hits, make_layout
+from lap3.envs.nav.layouts import FloatArray, NavLayout, disc_hits, make_layout, wall_between
 
 BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.int64]
@@ -80,7 +80,7 @@ class Rollout:
         alive: True where the entry is a state of the episode, the ending state included; False
             after an early end and for actions beyond the episode's remaining steps, (B, H+1).
         frame_steps: Indices into axis 1 at which frames are taken: 0, r, 2r, ... <= H, where r is
-            ``record_every`` (SPEC 2.1: frames every 20 steps).
+            ``record_every`` (docs/tasks.md §6: frames every 20 steps).
     """
 
     returns: FloatArray
@@ -97,16 +97,6 @@ class Rollout:
         """Positions at :attr:`frame_steps`, (B, F, 2)."""
         return self.positions[:, self.frame_steps]
 
-    @property
-    def frame_headings(self) -> FloatArray:
-        """Headings at :attr:`frame_steps`, (B, F)."""
-        return self.headings[:, self.frame_steps]
-
-    @property
-    def frame_alive(self) -> BoolArray:
-        """Liveness at :attr:`frame_steps`, (B, F): frames after an early end are to be zeroed."""
-        return self.alive[:, self.frame_steps]
-
     def final_state(self, i: int) -> NavState:
         """The :class:`NavState` after rollout ``i``'s last simulated step."""
         last = int(np.flatnonzero(self.alive[i])[-1]) if self.alive[i].any() else 0
@@ -119,9 +109,14 @@ class NavSim:
 
     Args:
         layout: The episode geometry from :func:`~lap3.envs.nav.layouts.make_layout`.
+        strict: The strict success rule: reaching the goal's radius counts (and ends the
+            episode) only with no wall between the agent's and the goal's centres
+            (:func:`~lap3.envs.nav.layouts.wall_between`). False is the paper's rule (appendix
+            H.1, and MiniWorld's), which also counts a goal seen through a wall.
     """
 
-    def __init__(self, layout: NavLayout) -> None:
+    def __init__(self, layout: NavLayout, strict: bool = False) -> None:
+        self.strict = bool(strict)
         self._set_layout(layout)
 
     def _set_layout(self, layout: NavLayout) -> None:
@@ -155,7 +150,7 @@ class NavSim:
         return snapshot
 
     def step(self, state: NavState, action: Any) -> tuple[NavState, float, bool, bool, dict[str, Any]]:
-        """Advance one step (SPEC 2.1).
+        """Advance one step (docs/tasks.md §1).
 
         Implemented as a rollout of one sequence of one action, so it agrees with :meth:`rollout`
         bit for bit.
@@ -185,7 +180,7 @@ class NavSim:
         return nxt, reward, terminated, truncated, {"success": nxt.success, "moved": moved}
 
     def final_reward(self, pos: FloatArray) -> FloatArray:
-        """Reward at the timeout for agent centres ``pos`` (B, 2) (SPEC 2.1)."""
+        """Reward at the timeout for agent centres ``pos`` (B, 2) (appendix H.1; docs/tasks.md §2-§4)."""
         d = self._dists(pos)
         if self.layout.early_end:
             return -d[:, 0]
@@ -200,7 +195,7 @@ class NavSim:
 
     def rollout(self, state: NavState, actions: Any, record_every: int = 20,
                 terminal_at_horizon: bool = False) -> Rollout:
-        """Simulate B open-loop action sequences from ``state`` (SPEC 2.1), vectorised over B.
+        """Simulate B open-loop action sequences from ``state`` (docs/tasks.md §1), vectorised over B.
 
         At most ``T - state.t`` actions are used (the episode's remaining steps); extra ones are
         ignored. With fewer actions than that, the episode is still running at the end and no
@@ -267,6 +262,8 @@ class NavSim:
                 dx = pos[:, 0] - self._objects[0, 0]
                 dz = pos[:, 1] - self._objects[0, 1]
                 hit = running & (dx * dx + dz * dz < r2)
+                if self.strict and hit.any():
+                    hit[hit] = ~wall_between(pos[hit], self._objects[0], self._walls)
                 if hit.any():
                     returns[hit] += 1.0 - 0.2 * t / T
                     success |= hit

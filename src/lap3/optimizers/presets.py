@@ -1,0 +1,137 @@
+"""Named settings, in one place: the paper's (``"paper"``) and lap3's (``"recommended"``).
+
+A preset depends on the task family, since the authors tuned per family (appendix F.5, G):
+Cp 2 on the navigation and MiniGrid tasks and 4 on SelectObj, an initial spread of 8 on the
+navigation tasks and 1 elsewhere. :func:`preset` gives, for a method and a task, the
+optimiser's options, the planner's options (planning tasks) and the task's options; the CLI,
+the runner, the benchmarks and :func:`lap3.make_optimizer` (``preset=``) all read them here.
+
+The paper's LaP3 (docs/algorithm.md): 50 initial samples, leaves of 20, a rebuild every 50
+evaluations, UCB on the node max with the authors' sqrt form and unnormalised values, a fresh
+CMA-ES warm-started from the selected leaf's best samples at each selection, step size at least
+1. lap3's recommended LaP3 normalises values by their observed range (one Cp for every task)
+and, on the navigation tasks, searches AR(1)-correlated action coordinates and counts a goal
+reached only with no wall between agent and goal (the strict success rule).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+PRESETS = ("paper", "recommended")
+FAMILIES = ("synthetic", "nav", "nav-policy", "minigrid")
+
+PAPER_CP = {"MazeS3": 2.0, "FourRooms": 2.0, "SelectObj": 4.0}
+"""The authors' Cp per navigation task (appendix F.5: 2, and 4 for SelectObj)."""
+PAPER_CP_DEFAULT = 2.0
+"""The authors' Cp on MiniGrid (and on the navigation tasks but SelectObj)."""
+SIGMA_INIT = {"nav": 8.0, "minigrid": 1.0, "nav-policy": 1.0}
+"""The initial spread of the population methods per family (the authors' sigma_init)."""
+ACTION_CORR = 0.9
+"""Correlation of consecutive actions in the searched coordinates of the recommended navigation
+preset (:class:`lap3.planning.action_noise.AR1Actions`). With white-noise coordinates (the
+paper's) a random plan is a random walk that rarely leaves the start's neighbourhood; with
+rho = 0.9 every method measured (LaP3, CEM, CMA-ES) solved all three navigation tasks."""
+
+PAPER_LAP3: dict[str, Any] = dict(
+    n_init=50, leaf_size=20, repartition_every=50, repartition_growth=0.0, cp=PAPER_CP_DEFAULT,
+    ucb="sqrt", normalize=False, node_value="max", sigma_min=1.0, persist=False)
+"""LaP3 as the authors ran it (planning families add ``latent="features"``)."""
+
+RECOMMENDED_PLANNING_LAP3: dict[str, Any] = {**PAPER_LAP3, "normalize": True, "cp": 0.5}
+"""lap3's LaP3 for planning: the paper's fresh warm-started CMA-ES per selection, values
+normalised by their observed range so one Cp serves every task (Cp 0.5). Persistent CMA-ES runs
+were measured worse on navigation: in 432-500 dimensions with 2000 rollouts a run's step size
+hardly shrinks, while the warm start refines around a leaf's best samples (16 seeds, CNN latent:
+FourRooms 0 % with persist against 62.5 % without)."""
+
+
+@dataclass(frozen=True)
+class Preset:
+    """What a preset sets for one method on one task.
+
+    Attributes:
+        name: ``"paper"`` or ``"recommended"``.
+        method: The optimiser's options (its ``Config`` fields).
+        planner: Options of :class:`lap3.Planner` itself (e.g. ``action_corr``).
+        task: Options of the task (e.g. the navigation ``success`` rule).
+    """
+
+    name: str
+    method: dict[str, Any] = field(default_factory=dict)
+    planner: dict[str, Any] = field(default_factory=dict)
+    task: dict[str, Any] = field(default_factory=dict)
+
+
+def check_preset(name: str) -> str:
+    """``name`` if it is a preset, else a ValueError listing them."""
+    if name not in PRESETS:
+        raise ValueError(f"preset: expected one of {', '.join(PRESETS)}, got {name!r}")
+    return name
+
+
+def _check_family(family: str) -> str:
+    if family not in FAMILIES:
+        raise ValueError(f"family: expected one of {', '.join(FAMILIES)}, got {family!r}")
+    return family
+
+
+def lap3_options(name: str, family: str = "synthetic", task: str | None = None) -> dict[str, Any]:
+    """LaP3's options under preset ``name`` for a task family (and task, for Cp).
+
+    ``"synthetic"``: the paper's tree and UCB with the authors' default Cp 1 (``"paper"``), or
+    :class:`~lap3.optimizers.lap3.LaP3Config`'s defaults (``"recommended"``). ``"nav"``:
+    :data:`RECOMMENDED_PLANNING_LAP3` is recommended. MiniGrid and policy search: no setting has
+    been measured better than the paper's yet, so ``"recommended"`` is the paper's there.
+    """
+    check_preset(name)
+    _check_family(family)
+    if family == "synthetic":
+        return {**PAPER_LAP3, "cp": 1.0} if name == "paper" else {}
+    if name == "recommended" and family == "nav":
+        return {**RECOMMENDED_PLANNING_LAP3, "latent": "features"}
+    cp = PAPER_CP.get(task or "", PAPER_CP_DEFAULT) if family in ("nav", "nav-policy") else PAPER_CP_DEFAULT
+    return {**PAPER_LAP3, "latent": "features", "cp": cp}
+
+
+def lamcts_options(family: str = "synthetic", task: str | None = None) -> dict[str, Any]:
+    """LaMCTS "tuned similarly to" LaP3 (appendix G): the authors' tree settings and Cp, on top
+    of LaMCTS's own mean UCB, partition on x and region-restricted CMA-ES."""
+    _check_family(family)
+    if family == "synthetic":
+        return {}
+    cp = PAPER_CP.get(task or "", PAPER_CP_DEFAULT)
+    return dict(n_init=50, leaf_size=20, cp=cp, ucb="sqrt", normalize=False, sigma_min=1.0)
+
+
+def preset(name: str, method: str, family: str = "synthetic", task: str | None = None) -> Preset:
+    """The options preset ``name`` gives ``method`` on a task of ``family``.
+
+    Args:
+        name: ``"paper"`` or ``"recommended"``.
+        method: A registered optimiser name; methods without tuned settings get none.
+        family: ``"synthetic"``, ``"nav"``, ``"nav-policy"`` or ``"minigrid"``.
+        task: The task name (Cp differs on SelectObj).
+
+    Raises:
+        ValueError: for an unknown preset or family.
+    """
+    check_preset(name)
+    _check_family(family)
+    if method == "lap3":
+        opts = lap3_options(name, family, task)
+    elif method == "lamcts":
+        opts = lamcts_options(family, task)
+    elif method in ("cem", "cmaes", "icem", "mppi") and family in SIGMA_INIT:
+        opts = {"sigma": SIGMA_INIT[family]}
+    else:
+        opts = {}
+    planner: dict[str, Any] = {}
+    task_opts: dict[str, Any] = {}
+    if family in ("nav", "minigrid") and method != "lap3":
+        task_opts["latent"] = "none"  # only LaP3 partitions on features: skip rendering, the CNN
+    if family == "nav" and name == "recommended":
+        planner = {"action_corr": ACTION_CORR}
+        task_opts["success"] = "strict"
+    return Preset(name, opts, planner, task_opts)

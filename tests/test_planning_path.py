@@ -1,0 +1,160 @@
+"""One road through the core: registries by name in a fresh process, presets in one place, one
+task factory, one episode function used by the CLI, the runner and the benchmarks, and the
+strict navigation success rule."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import lap3
+from lap3.envs.nav.layouts import make_layout, wall_between
+from lap3.envs.nav.sim import NavSim, NavState
+from lap3.optimizers.lap3 import LaP3Config
+from lap3.optimizers.presets import PAPER_CP, preset
+from lap3.planning.episode import run_episode
+from lap3.planning.planner import Planner
+from lap3.registry import _BUILTIN, get_optimizer_class
+from lap3.tasks import available_tasks, make_task
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _fresh(code: str) -> str:
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
+                         env={"OMP_NUM_THREADS": "1", "PATH": "/usr/bin:/bin"})
+    assert out.returncode == 0, out.stderr
+    return out.stdout
+
+
+def test_cnn_latent_by_name_and_checkpoint_in_a_fresh_process(tmp_path: Path) -> None:
+    """"cnn" works without importing the CNN module first, and a checkpoint saved with it loads
+    in another fresh process and continues exactly."""
+    ck = tmp_path / "ck.npz"
+    code = f"""
+import numpy as np, lap3, sys
+assert "lap3.latents.nav_cnn" not in sys.modules
+opt = lap3.make_optimizer("lap3", lap3.Space.gaussian(0.0, 1.0, dim=4), seed=3, latent="cnn",
+                          n_init=8, leaf_size=4, repartition_every=8)
+X = opt.ask(8); opt.tell(X, (X**2).sum(1), np.abs(X[:, :3]))
+lap3.save_checkpoint(opt, {str(ck)!r})
+print(opt.config.latent)
+"""
+    assert _fresh(code).strip() == "cnn"
+    again = _fresh(f"""
+import lap3, sys
+opt = lap3.load_checkpoint({str(ck)!r})
+assert opt.config.latent == "cnn" and opt.n_told == 8
+print(opt.ask(2).tobytes().hex())
+""")
+    opt = lap3.load_checkpoint(ck)
+    assert opt.ask(2).tobytes().hex() == again.strip()
+
+
+def test_base_does_not_import_the_optimisers() -> None:
+    out = _fresh("import sys, lap3.base; print(any(m.startswith('lap3.optimizers') for m in sys.modules))")
+    assert out.strip() == "False"
+
+
+def test_builtin_registry_names_match_the_classes() -> None:
+    for name in _BUILTIN:
+        assert get_optimizer_class(name).name == name
+    assert sorted(_BUILTIN) == lap3.available_methods()
+
+
+def test_presets_in_one_place() -> None:
+    paper = preset("paper", "lap3", "nav", "SelectObj").method
+    assert paper["cp"] == PAPER_CP["SelectObj"] == 4.0 and paper["ucb"] == "sqrt"
+    assert paper["persist"] is False and paper["normalize"] is False
+    assert LaP3Config.preset("paper", "nav", "SelectObj") == LaP3Config(**paper)
+    opt = lap3.make_optimizer("lap3", lap3.Space.box(0, 1, dim=2), preset="paper", family="nav",
+                              task="MazeS3", cp=3.0)
+    assert opt.config.cp == 3.0 and opt.config.ucb == "sqrt" and opt.config.sigma_min == 1.0
+    rec = preset("recommended", "cem", "nav", "MazeS3")
+    assert rec.method == {"sigma": 8.0} and rec.planner == {"action_corr": 0.9}
+    assert rec.task == {"latent": "none", "success": "strict"}
+    assert preset("paper", "cmaes", "minigrid").method == {"sigma": 1.0}
+    with pytest.raises(ValueError, match="preset"):
+        preset("best", "lap3")
+
+
+def test_one_task_factory_over_all_families() -> None:
+    names = available_tasks()
+    assert {"synthetic", "nav", "nav-policy", "minigrid"} <= set(names)
+    assert make_task("ackley", dim=3).space.dim == 3
+    nav = make_task("MazeS3", seed=2, latent="none")
+    assert nav.seed == 2 and nav.partition_latent == "x"  # type: ignore[union-attr]
+    with pytest.raises(ValueError, match="unknown task"):
+        make_task("NoSuchTask")
+
+
+def test_run_episode_objective_and_planning() -> None:
+    ep = run_episode("ackley", "random", preset=None, budget=30, seed=1, task_options={"dim": 3})
+    assert not ep.planning and ep.nfev == 30 and ep.regret == pytest.approx(ep.value)
+    assert ep.value == pytest.approx(float(ep.trace[-1]))
+    ep = run_episode("MazeS3", "cem", preset="recommended", budget=40, seed=1)
+    assert ep.planning and ep.nfev == 40 and ep.x.shape == (216, 2)
+    assert ep.task_options == {"latent": "none", "success": "strict"}
+    assert ep.planner_options == {"action_corr": 0.9} and set(ep.metrics) >= {"success", "return"}
+    again = run_episode("MazeS3", "cem", preset="recommended", budget=40, seed=1)
+    assert np.array_equal(ep.x, again.x)
+
+
+def test_icem_in_a_planner_gets_the_plan_horizon() -> None:
+    def evaluate(state: object, seqs: np.ndarray) -> np.ndarray:
+        return -(seqs**2).sum(axis=(1, 2))
+
+    p = Planner("icem", horizon=12, action_dim=2, evaluate=evaluate, budget=40)
+    assert p.new_optimizer().config.horizon == 12  # type: ignore[attr-defined]
+    # `lap3 plan MazeS3 --method icem -o horizon=216` (the plan's horizon, given again) works
+    ep = run_episode("MazeS3", "icem", budget=20, options={"horizon": 216})
+    assert ep.optimizer.config.horizon == 216  # type: ignore[union-attr]
+    with pytest.raises(ValueError, match="horizon"):
+        run_episode("MazeS3", "icem", budget=20, options={"horizon": 10})
+
+
+def test_one_construction_path() -> None:
+    """No planning trial is built outside lap3.planning.episode (CLI, runner, benchmarks)."""
+    pattern = re.compile(r"\bPlanner\(")
+    offenders = []
+    for sub in ("src/lap3/cli.py", "src/lap3/runner", "benchmarks"):
+        path = ROOT / sub
+        for f in [path] if path.is_file() else sorted(path.rglob("*.py")):
+            if f.name == "bench_parallel.py":
+                continue  # times the Planner API itself on a toy evaluate, not a task's episode
+            if pattern.search(f.read_text()):
+                offenders.append(str(f.relative_to(ROOT)))
+    assert offenders == []
+
+
+def _through_the_wall() -> tuple[NavSim, NavSim, NavState]:
+    layout = make_layout("MazeS3", 0)
+    goal = np.asarray(layout.goals)[0]
+    walls = np.asarray(layout.walls, dtype=float)
+    r = layout.success_radius
+    for dz in np.linspace(0.05, r, 200):  # straight up from the goal, first spot behind a wall
+        pos = goal - np.array([0.0, dz])
+        from lap3.envs.nav.layouts import disc_hits
+
+        if wall_between(pos[None], goal, walls)[0] and not disc_hits(
+                pos[None], walls, np.asarray(layout.goals), layout.object_radius)[0]:
+            return NavSim(layout), NavSim(layout, strict=True), NavState(pos)
+    raise AssertionError("no spot behind a wall within the success radius")
+
+
+def test_strict_success_rule_needs_a_clear_line_to_the_goal() -> None:
+    paper, strict, state = _through_the_wall()
+    still = np.zeros((1, 3, 2))  # tanh(0) = 0: the agent stays where it is
+    assert bool(paper.rollout(state, still).success[0])  # the paper's rule counts it
+    assert not bool(strict.rollout(state, still).success[0])
+
+
+def test_wall_between_hand_cases() -> None:
+    wall = np.array([[1.0, -1.0, 1.2, 1.0]])
+    pts = np.array([[0.0, 0.0], [0.0, 2.0], [2.0, 0.0], [1.1, 3.0], [0.0, 1.0]])
+    assert wall_between(pts, np.array([3.0, 0.0]), wall).tolist() == [True, False, False, False, True]
