@@ -2,7 +2,8 @@
 #   make demo   create .venv, install lap3, plan MazeS3 (seed 0) with LaP3: success, return,
 #               time, and the path picture lap3_out/MazeS3_seed0.png
 #   make demo-synthetic  the synthetic table demo (table + PNG curves)
-#   make test   create .venv, install lap3 with dev tools, run ruff, mypy and the test suite
+#   make test   create .venv, install lap3 with dev tools and every extra the tests use, run
+#               ruff, mypy and the whole test suite (a test skipped for a missing extra fails)
 #   make bench  run the synthetic benchmark against pycma and nevergrad (slow)
 PYTHON ?= python3
 VENV ?= .venv
@@ -35,8 +36,10 @@ lint: $(BIN)/.installed
 	$(BIN)/ruff check src tests benchmarks
 	$(BIN)/mypy
 
+# LAP3_REQUIRE_EXTRAS=1: a test that importorskip would skip for a missing module fails instead
+# (tests/conftest.py), so CI cannot pass with an extra silently missing.
 test: lint
-	$(BIN)/pytest
+	LAP3_REQUIRE_EXTRAS=1 $(BIN)/pytest
 
 bench: $(BIN)/.installed-bench
 	$(BIN)/python benchmarks/bench_synthetic.py
