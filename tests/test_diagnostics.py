@@ -61,9 +61,9 @@ def test_lipschitz_lower_bound_and_chunking(monkeypatch: pytest.MonkeyPatch) -> 
     iu = np.triu_indices(300, 1)
     brute = float(np.max(np.abs(f[:, None] - f[None])[iu] / D[iu]))
     assert L == pytest.approx(brute, rel=1e-12)
-    import lap3.diagnostics as dg
+    import lap3.partition.regret as regret
 
-    monkeypatch.setattr(dg, "_CHUNK_ELEMENTS", 7)
+    monkeypatch.setattr(regret, "_CHUNK_ELEMENTS", 7)
     assert lipschitz_estimate(X, f) == pytest.approx(brute, rel=1e-12)
 
 

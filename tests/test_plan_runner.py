@@ -22,9 +22,10 @@ from lap3.runner import (
     write_csv,
     write_plots,
 )
-from lap3.runner.execute import Job, PlanningTask, run_trial
+from lap3.runner.execute import Job, run_trial
 from lap3.space import Space
 from lap3.tasks import make_task
+from lap3.tasks.base import PlanningTask
 
 
 class PointMassTask:

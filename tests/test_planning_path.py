@@ -158,3 +158,17 @@ def test_wall_between_hand_cases() -> None:
     wall = np.array([[1.0, -1.0, 1.2, 1.0]])
     pts = np.array([[0.0, 0.0], [0.0, 2.0], [2.0, 0.0], [1.1, 3.0], [0.0, 1.0]])
     assert wall_between(pts, np.array([3.0, 0.0]), wall).tolist() == [True, False, False, False, True]
+
+
+def test_cli_plan_honours_the_preset(capsys: pytest.CaptureFixture[str]) -> None:
+    from lap3.cli import main
+
+    assert main(["plan", "MazeS3", "--budget", "40", "--preset", "recommended"]) == 0
+    rec = capsys.readouterr().out
+    assert "'cp': 0.5" in rec and "'normalize': True" in rec and "action_corr" in rec
+    assert "success rule strict" in rec
+    assert main(["plan", "MazeS3", "--budget", "40", "--preset", "paper"]) == 0
+    paper = capsys.readouterr().out
+    assert "'cp': 2.0" in paper and "action_corr" not in paper and "success rule paper" in paper
+    assert main(["plan", "DoorKey-6x6", "--budget", "40", "--preset", "recommended"]) == 0
+    assert "recommended LaP3 on minigrid tasks is the paper's" in capsys.readouterr().out

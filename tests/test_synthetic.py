@@ -112,19 +112,23 @@ def test_bad_shapes(bad: object) -> None:
 
 
 def test_make_task_errors() -> None:
-    with pytest.raises(ValueError, match="ackley, levy, rastrigin, rosenbrock"):
+    with pytest.raises(ValueError, match="unknown task 'sphere'"):
         make_task("sphere", dim=3)
+    with pytest.raises(ValueError, match="ackley, levy, rastrigin, rosenbrock"):
+        SyntheticTask.named("sphere", 3)
     with pytest.raises(ValueError, match="dim"):
         make_task("rosenbrock", dim=1)
     with pytest.raises(ValueError, match="dim"):
         make_task("ackley", dim=0)
     with pytest.raises(ValueError, match="dim"):
         make_task("levy", dim=2.5)  # type: ignore[arg-type]
-    with pytest.raises(ValueError, match="name"):
+    with pytest.raises(TypeError, match="task"):
         make_task(3, dim=3)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="name"):
+        SyntheticTask.named(3, 3)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="bounds"):
         SyntheticTask("ackley", 2, 1.0, -1.0)
-    assert make_task("Ackley", dim=2).name == "ackley"
+    assert SyntheticTask.named("Ackley", 2).name == "ackley"
 
 
 def test_frozen_and_regret() -> None:

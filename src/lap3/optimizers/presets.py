@@ -56,12 +56,15 @@ class Preset:
         method: The optimiser's options (its ``Config`` fields).
         planner: Options of :class:`lap3.Planner` itself (e.g. ``action_corr``).
         task: Options of the task (e.g. the navigation ``success`` rule).
+        note: Said to the user when the preset is not what its name suggests (e.g. the
+            recommended LaP3 of a family where nothing has been measured better than the paper's).
     """
 
     name: str
     method: dict[str, Any] = field(default_factory=dict)
     planner: dict[str, Any] = field(default_factory=dict)
     task: dict[str, Any] = field(default_factory=dict)
+    note: str = ""
 
 
 def check_preset(name: str) -> str:
@@ -134,4 +137,8 @@ def preset(name: str, method: str, family: str = "synthetic", task: str | None =
     if family == "nav" and name == "recommended":
         planner = {"action_corr": ACTION_CORR}
         task_opts["success"] = "strict"
-    return Preset(name, opts, planner, task_opts)
+    note = ""
+    if name == "recommended" and method == "lap3" and family in ("minigrid", "nav-policy"):
+        note = (f"the recommended LaP3 on {family} tasks is the paper's: no other setting has been "
+                "measured better there yet")
+    return Preset(name, opts, planner, task_opts, note)

@@ -65,6 +65,7 @@ class Episode:
         result: The :class:`scipy.optimize.OptimizeResult` of the search.
         optimizer: The finished optimiser (its samples, partition, latent map).
         task_object: The task itself.
+        note: The preset's note for the user (see :class:`~lap3.optimizers.presets.Preset`).
     """
 
     task: str
@@ -85,6 +86,7 @@ class Episode:
     result: OptimizeResult = field(repr=False)
     optimizer: Optimizer | None = field(repr=False)
     task_object: Any = field(repr=False)
+    note: str = ""
 
 
 def _family_of(task: Any) -> str:
@@ -154,7 +156,7 @@ def run_episode(task: str | Any, method: str = "lap3", *, preset: str | None = "
         metrics = {k: float(v) for k, v in task.outcome(plan).items()}
         return Episode(name, klass.name, preset, seed, True, opts, planner_opts, t_opts, plan,
                        float(res.fun), None, metrics, res.history.best_so_far, int(res.nfev),
-                       time.perf_counter() - t0, res, res.optimizer, task)
+                       time.perf_counter() - t0, res, res.optimizer, task, p.note if p else "")
     if planner_opts:
         raise ValueError(f"options: {', '.join(planner_opts)} only apply to planning tasks")
     res = minimize(task, task.space, budget or OBJECTIVE_BUDGET, method=klass.name, seed=seed,
@@ -166,4 +168,5 @@ def run_episode(task: str | Any, method: str = "lap3", *, preset: str | None = "
     trace = np.asarray(res.history.best_so_far, dtype=float)
     return Episode(name, klass.name, preset, seed, False, opts, {}, t_opts,
                    np.asarray(res.x, dtype=float), float(res.fun), regret, {}, trace,
-                   int(res.nfev), time.perf_counter() - t0, res, res.optimizer, task)
+                   int(res.nfev), time.perf_counter() - t0, res, res.optimizer, task,
+                   p.note if p else "")

@@ -44,9 +44,10 @@ class Task(Protocol):
 class PlanningTask(Protocol):
     """A planning episode (returns are maximised), e.g. :class:`lap3.tasks.nav.NavObjective`.
 
-    ``space`` is the prior over the flattened plan (H * A coordinates); ``partition_latent``
-    the LaP3 ``latent`` option that partitions on this task's features (``"features"``, ``"x"``
-    when it returns none, or a latent map name such as ``"nav-cnn-authors:MazeS3:0"``).
+    ``space`` is the prior over the flattened plan (H * A coordinates). Optionally, a
+    ``partition_latent`` attribute names the LaP3 ``latent`` option that partitions on the
+    task's features (``"features"``, ``"x"`` when it returns none, or a latent map name such as
+    ``"nav-cnn-authors:MazeS3:0"``); without it, ``latent="features"`` is used as given.
     """
 
     horizon: int
@@ -55,10 +56,6 @@ class PlanningTask(Protocol):
     @property
     def space(self) -> Space:
         """Prior N(0, sigma0^2 I) over the H * A plan coordinates."""
-
-    @property
-    def partition_latent(self) -> str:
-        """LaP3's ``latent`` option for this task's features."""
 
     def initial_state(self) -> Any:
         """The episode's start state."""

@@ -86,7 +86,7 @@ _EXTRA_OF_MODULE: dict[str, str] = {
 """Top-level third-party modules of lap3's extras, and the extra that installs each."""
 
 
-def _missing_extra(exc: ImportError) -> str | None:
+def missing_extra(exc: ImportError) -> str | None:
     """The extra to install when ``exc`` is a missing optional third-party module, else None.
 
     ``exc``, or an ImportError it was raised ``from`` (lap3's install-hint wrappers), must be a
@@ -105,7 +105,7 @@ def _family_names(fam: TaskFamily) -> list[str]:
     try:
         return list(fam.names())
     except ImportError as exc:
-        if _missing_extra(exc) is None:
+        if missing_extra(exc) is None:
             raise
         return []  # the family's optional extra is missing
 
@@ -130,7 +130,7 @@ def task_family_name(task_name: str) -> str:
             if task_name in fam.names():
                 return fname
         except ImportError as exc:
-            extra = _missing_extra(exc)
+            extra = missing_extra(exc)
             if extra is None:
                 raise
             missing.append(f"{fname} (pip install lap3[{extra}])")
