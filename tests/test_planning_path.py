@@ -172,3 +172,19 @@ def test_cli_plan_honours_the_preset(capsys: pytest.CaptureFixture[str]) -> None
     assert "'cp': 2.0" in paper and "action_corr" not in paper and "success rule paper" in paper
     assert main(["plan", "DoorKey-6x6", "--budget", "40", "--preset", "recommended"]) == 0
     assert "recommended LaP3 on minigrid tasks is the paper's" in capsys.readouterr().out
+
+
+def test_partition_view_is_read_only_and_matches_the_walk() -> None:
+    opt = lap3.make_optimizer("lap3", lap3.Space.box(-1, 1, dim=2), seed=0, n_init=20, leaf_size=5,
+                              repartition_every=10, cp=1.0)
+    assert opt.partition is None  # type: ignore[attr-defined]
+    for _ in range(6):
+        X = opt.ask(5)
+        opt.tell(X, (X**2).sum(1))
+    view = opt.partition  # type: ignore[attr-defined]
+    assert view is not None and view.tree is opt.tree and view.epoch >= 1  # type: ignore[attr-defined]
+    assert sorted(np.concatenate([view.leaf_rows(n) for n in view.leaves()]).tolist()) == \
+        sorted(view.rows.tolist())
+    assert view.last_path and view.last_path[0] is view.tree.root
+    with pytest.raises(ValueError):
+        view.rows[0] = 5

@@ -8,7 +8,7 @@ when matplotlib is missing). Best-so-far curves with IQR bands across trials are
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -60,9 +60,12 @@ def plot_partition_2d(opt: Any, path: str | Path, objective: Any = None, resolut
     Raises:
         ValueError: for another dimension, no tree yet, or a latent that needs rollout features.
     """
-    if getattr(opt, "dim", None) != 2:
-        raise ValueError(f"opt: plot_partition_2d needs a 2-D problem, got dim {getattr(opt, 'dim', None)}")
-    view = opt.partition if isinstance(opt, Partitioned) else None
+    if not isinstance(opt, Partitioned):
+        raise ValueError(f"opt: expected a LaP3-type optimiser with a partition, got {type(opt).__name__}")
+    if opt.dim != 2:
+        raise ValueError(f"opt: plot_partition_2d needs a 2-D problem, got dim {opt.dim}")
+    view = opt.partition
+    opt = cast(Any, opt)  # a LaP3: its space and store as well
     if view is None:
         raise ValueError("opt: no partition yet (tell at least n_init samples and ask once)")
     tree, lm = view.tree, view.latent_map

@@ -15,6 +15,8 @@ from lap3.partition.tree import Node, PartitionTree
 
 if TYPE_CHECKING:
     from lap3.latents.base import LatentMap
+    from lap3.space import Space
+    from lap3.store import SampleStore
 
 
 @dataclass(frozen=True)
@@ -58,6 +60,10 @@ class PartitionView:
 @runtime_checkable
 class Partitioned(Protocol):
     """An optimiser that keeps a partition (LaP3, LaMCTS)."""
+
+    dim: int
+    space: Space
+    store: SampleStore
 
     @property
     def partition(self) -> PartitionView | None:
