@@ -153,7 +153,7 @@ def test_bench_bad_db_path_fails_before_running(capsys: pytest.CaptureFixture[st
                        (tmp_path / "file.txt" / "r.sqlite", "is not a directory"),
                        (_unwritable_dir(tmp_path) / "r.sqlite", "not writable")]:
         code, out, err = run(capsys, "bench", "test-toy", "--db", str(db), "--no-progress")
-        assert_user_error(code, err, "--db: cannot write", str(db))
+        assert_user_error(code, err, "--db: cannot write", str(db), needle)
         assert out == ""
     assert ran == []
 
@@ -274,7 +274,7 @@ def test_store_refuses_what_is_not_a_results_database(tmp_path: Path) -> None:
 
 def test_cli_refuses_what_is_not_a_results_database(capsys: pytest.CaptureFixture[str],
                                                     tmp_path: Path) -> None:
-    for name, (path, why) in _not_databases(tmp_path).items():
+    for path, why in _not_databases(tmp_path).values():
         for argv in (["bench", "test-toy", "--methods", "random", "--trials", "1",
                       "--workers", "1", "--no-progress"], ["report", "test-toy", "--no-plots"]):
             code, out, err = run(capsys, *argv, "--db", str(path))
@@ -410,3 +410,11 @@ def test_killed_bench_loses_and_duplicates_nothing(tmp_path: Path,
         assert len(keys) == len(set(keys)) == N_SLOW and st.claimed(SLOW.name) == {}
     runs = _runs(log)
     assert len(runs) == N_SLOW and sum(runs.values()) == N_SLOW + in_flight  # killed one twice
+
+
+# -- 5. ------------------------------------------------------------------------------------------
+def test_report_has_no_print_table() -> None:
+    """The unused ``print_table`` wrapper is gone: callers print :func:`format_table`."""
+    import lap3.runner.report as report
+
+    assert not hasattr(report, "print_table") and callable(report.format_table)

@@ -217,11 +217,6 @@ def _footer(experiment: Experiment, store: ResultStore, stats: dict[tuple[str, s
     return out
 
 
-def print_table(experiment: Experiment, store: ResultStore) -> None:
-    """Print :func:`format_table`."""
-    print(format_table(experiment, store))
-
-
 def _slug(label: str) -> str:
     return re.sub(r"[^a-z0-9]+", "-", label.lower()).strip("-") or "task"
 
