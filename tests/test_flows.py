@@ -13,9 +13,9 @@ from lap3 import Optimizer, Space
 from lap3.latents.realnvp import RealNVP
 from lap3.registry import make_optimizer
 from lap3.samplers import FlowSampler
-from lap3.tasks.synthetic import rosenbrock
 
 from .conftest import ackley, sphere
+from .paired import ACTIVE, BUDGET, PAIRED, assert_beats, best_values, random_search_2x
 from .test_contract import run
 
 FLOW = {"n_init": 10, "repartition_every": 10, "leaf_size": 8, "sampling_latent": "realnvp",
@@ -167,14 +167,12 @@ def test_bad_input_is_a_clear_error():
 
 
 def test_lap3_with_realnvp_latent_runs_and_improves():
-    res = lap3.minimize(rosenbrock, (-2, 2), 120, method="lap3", seed=0, dim=10,
-                        vectorized=True, **FLOW)
-    assert res.nfev == 120
-    init = Space.box(-2, 2, dim=10).sample_init(np.random.default_rng(0), 10)
-    assert res.fun < np.min(rosenbrock(init))
-    res2 = lap3.minimize(rosenbrock, (-2, 2), 120, method="lap3", seed=0, dim=10,
-                         vectorized=True, **FLOW)
-    assert np.array_equal(res2.x, res.x) and res2.fun == res.fun
+    """LaP3 searching in the flow's latent beats random search given twice its budget, on 20
+    paired seeds, and a rerun gives the same result."""
+    flow = {"sampling_latent": "realnvp", "flow_steps": 20, "flow_hidden": 16}
+    best = best_values("lap3", BUDGET, **PAIRED, **ACTIVE, **flow)
+    assert_beats(best, random_search_2x())
+    assert best_values("lap3", BUDGET, seeds=[3], **PAIRED, **ACTIVE, **flow)[0] == best[3]
 
 
 def test_lap3_refits_the_flow_and_restarts_cma_runs():

@@ -19,14 +19,34 @@ from .conftest import ackley
 
 GOLDEN = Path(__file__).parent / "golden" / "recommendations.json"
 
+PAPER_LAP3 = dict(n_init=50, leaf_size=20, repartition_every=50, repartition_growth=0.0,
+                  cp=2.0, ucb="sqrt", normalize=False, node_value="max", sigma_min=1.0,
+                  persist=False)
+"""The paper's LaP3 (docs/algorithm.md; the authors' code): N_thres 20, a rebuild every 50
+evaluations, UCB on the node max with the sqrt form on unnormalised values at Cp 2 (their
+MiniWorld / MiniGrid setting), a fresh CMA-ES warm-started from the selected leaf's best samples
+at every selection with a step of at least 1. Written out, not read from the presets, so that
+the entry pins the algorithm at these settings.
 
-def recommendation(method: str) -> dict:
-    res = lap3.minimize(ackley, (-5, 10), 150, method=method, seed=2024, dim=4, vectorized=True)
+On this run's unnormalised Ackley values the bonus at Cp <= 4 never outweighs the value gaps
+(Cp 0 to 4 give the same result), so this entry pins the tree, the warm start and its sigma_min
+floor but not the UCB; the same settings with values normalised by their range
+(``"lap3[paper,normalize]"``, where Cp 2 explores hard) pin the UCB's constant and form too."""
+
+SETTINGS = {"lap3[paper]": ("lap3", PAPER_LAP3),
+            "lap3[paper,normalize]": ("lap3", {**PAPER_LAP3, "normalize": True})}
+"""Entries beyond each method's defaults: name -> (method, options)."""
+
+
+def recommendation(method: str, **options) -> dict:
+    res = lap3.minimize(ackley, (-5, 10), 150, method=method, seed=2024, dim=4, vectorized=True,
+                        **options)
     return {"fun": float(res.fun), "x": [float(v) for v in res.x]}
 
 
 def test_golden_recommendations():
     current = {m: recommendation(m) for m in available_methods()}
+    current.update({name: recommendation(m, **opts) for name, (m, opts) in SETTINGS.items()})
     if os.environ.get("LAP3_UPDATE_GOLDEN"):
         GOLDEN.write_text(json.dumps(current, indent=1, sort_keys=True) + "\n")
         pytest.skip("golden file regenerated")

@@ -10,30 +10,40 @@ from lap3 import Space
 from lap3.registry import make_optimizer
 
 from .conftest import ackley, sphere
+from .paired import ACTIVE, BUDGET, PAIRED, assert_beats, best_values, random_search_2x
 
 SMALL = {"n_init": 10, "repartition_every": 10, "leaf_size": 8}
 
 
+@pytest.fixture(scope="module")
+def random_search_twice():
+    return random_search_2x()
+
+
 @pytest.mark.parametrize("opts", [
+    pytest.param(None, id="defaults"),
     {},
     {"node_value": "mean"},
     {"latent": "x"},
     {"descend": False},
     {"cp": 0.0},
-    {"ucb": "log"},
-    {"persist": False},
+    {"ucb": "sqrt"},
+    {"persist": True},
     {"sampler": "uniform"},
-    {"latent": "pca", "latent_dim": 2},
+    pytest.param({"latent": "pca", "latent_dim": 2}, marks=pytest.mark.xfail(
+        strict=True, raises=AssertionError,
+        reason="a 2-component PCA of x in 5-D (fresh CMA-ES, Cp 0.5) beats random search with "
+               "twice the budget on only 15 of 20 paired seeds (median ratio 0.76), short of "
+               "the 16 required; with the defaults' persistent CMA-ES run it wins 19")),
     {"normalize": False, "cp": 1.0},
     {"standardize": False},
     {"tree_max_samples": 40},
 ])
-def test_ablation_configs_run_and_improve(opts):
-    res = lap3.minimize(sphere, (-5, 5), 150, method="lap3", seed=0, dim=4, vectorized=True,
-                        **SMALL, **opts)
-    assert res.nfev == 150
-    assert res.fun < np.min(sphere(Space.box(-5, 5, dim=4).sample_init(
-        np.random.default_rng(0), 10)))
+def test_ablation_configs_run_and_improve(opts, random_search_twice):
+    """The defaults, and every ablation of LaP3 with the tree steering (fresh CMA-ES per
+    selection, Cp 0.5), beat random search given twice the budget on 20 paired seeds."""
+    options = {} if opts is None else {**ACTIVE, **opts}
+    assert_beats(best_values("lap3", BUDGET, **PAIRED, **options), random_search_twice)
 
 
 def test_partitions_on_features_when_given():

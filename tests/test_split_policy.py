@@ -6,13 +6,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import lap3
 from lap3 import Space
 from lap3.diagnostics import c_k_estimate
 from lap3.partition import PartitionTree, SplitConfig, select_leaf
 from lap3.registry import make_optimizer
 
 from .conftest import ackley, assert_resumes_exactly
+from .paired import ACTIVE, BUDGET, PAIRED, assert_beats, best_values, random_search_2x
 
 SMALL = {"n_init": 10, "repartition_every": 10, "leaf_size": 8}
 
@@ -109,9 +109,10 @@ def test_ucb_batch_spreads_over_leaves_and_clears_pending():
 def test_options_reproducible_resumable_and_improve(opts):
     sp = Space.box(-5, 10, dim=3)
     assert_resumes_exactly("lap3", sp, ackley, steps=30, seed=9, **SMALL, **opts)
-    res = lap3.minimize(ackley, (-5, 10), 90, method="lap3", dim=3, seed=9, vectorized=True,
-                        batch_size=3, **SMALL, **opts)
-    assert res.fun < float(ackley(sp.sample_init(np.random.default_rng(9), 10)).min())
+    # With the tree steering (fresh CMA-ES per selection, Cp 0.5; under the defaults these
+    # options leave a short run unchanged): beats random search given twice the budget, on 20
+    # paired seeds.
+    assert_beats(best_values("lap3", BUDGET, **PAIRED, **ACTIVE, **opts), random_search_2x())
 
 
 @settings(max_examples=25, deadline=None)

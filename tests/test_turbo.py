@@ -11,6 +11,7 @@ from lap3.samplers import LeafContext
 from lap3.samplers.turbo import TuRBOSampler
 
 from .conftest import ackley, assert_resumes_exactly, sphere
+from .paired import assert_beats, best_values, random_search_2x
 
 SMALL = {"n_init": 10, "repartition_every": 10, "leaf_size": 8, "sampler": "turbo"}
 
@@ -77,9 +78,11 @@ def test_lamcts_turbo_keeps_candidates_in_region_and_unbounded_space_works():
             inside.append(bool(opt.tree.contains(opt.last_path[-1], Z).all()))
         opt.tell(X, sphere(X))
     assert len(inside) > 20 and np.mean(inside) >= 0.9
-    res = lap3.minimize(sphere, None, 50, method="lap3", x0=np.full(3, 2.0), sigma0=1.0,
-                        seed=0, vectorized=True, **SMALL)
-    assert res.fun < float(sphere(np.full((1, 3), 2.0))[0])
+    # Unbounded (prior N(2, 1) per coordinate, optimum 3.5 sigma away): beats random search,
+    # which samples the prior, given twice the budget, on 20 paired seeds.
+    space = dict(bounds=None, dim=None, x0=np.full(3, 2.0), sigma0=1.0)
+    best = best_values("lap3", 40, fun=sphere, batch_size=5, **space, **SMALL)
+    assert_beats(best, random_search_2x(40, fun=sphere, **space), max_median_ratio=0.2)
 
 
 def test_bad_turbo_options_are_named():
