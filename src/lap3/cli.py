@@ -420,7 +420,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     check_output("--out", args.out, picture=True)
     from lap3.planning.episode import run_episode
     from lap3.tasks.base import DrawsPath, PlanningTask
-    from lap3.tasks.registry import task_family_name
+    from lap3.tasks.registry import missing_extra, task_family_name
 
     try:
         family = task_family_name(args.task)
@@ -431,7 +431,10 @@ def cmd_plan(args: argparse.Namespace) -> int:
                          seed=args.seed, options=_options(args.option), task_options=task_options,
                          batch_size=args.batch_size, progress=_show_progress(args.progress))
     except ImportError as exc:
-        raise UsageError(f"{args.task}: a dependency is missing: {exc}") from exc
+        extra = missing_extra(exc)
+        if extra is None:
+            raise  # a broken lap3 import is a bug, never a usage error
+        raise UsageError(f"{args.task}: needs `pip install lap3[{extra}]` ({exc})") from exc
     except ValueError as exc:
         raise UsageError(str(exc)) from exc
     except ObjectiveError as exc:
@@ -447,6 +450,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
           + (f", success rule {rule}" if rule else "") + ")")
     print(f"method      {ep.method}, preset {args.preset}, options {ep.options}"
           + (f", planner {ep.planner_options}" if ep.planner_options else ""))
+    if ep.note:
+        print(f"note        {ep.note}")
     print(f"success     {'yes' if out['success'] else 'no'}")
     length = f" (episode length {int(out['end_t'])})" if "end_t" in out else ""
     print(f"return      {out['return']:.6g}{length}")
