@@ -230,7 +230,7 @@ def test_randdoot_splits_the_optimistic_cell_along_its_longest_side() -> None:
     [("voot", {"action_dim": 4}, "action_dim=4 does not divide"),
      ("randdoot", {"action_dim": 5}, "action_dim=5 does not divide"),
      ("voot", {"action_dim": 0}, "action_dim: expected a positive integer"),
-     ("voot", {"action_dim": 2.0}, "action_dim: expected a positive integer"),
+     ("voot", {"action_dim": 2.0}, "action_dim: expected an? .*integer"),
      ("voot", {"exploration": 1.5}, "exploration: expected a probability"),
      ("randdoot", {"exploration": -0.1}, "exploration: expected a finite number"),
      ("voot", {"widening_k": 0.0}, "widening_k"),

@@ -121,7 +121,8 @@ def check_config_fields(config: Any) -> None:
     Raises:
         TypeError: naming the field, the expected type and the value.
     """
-    for name, kinds, optional in _field_kinds(type(config)):
+    klass: Any = type(config)
+    for name, kinds, optional in _field_kinds(klass):
         if not kinds:
             continue
         v = getattr(config, name)

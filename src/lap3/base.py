@@ -339,19 +339,21 @@ class Optimizer(ABC):
         # Fields added after a checkpoint was written take their defaults (the old behaviour).
         unknown = set(cfg) - {f.name for f in dataclasses.fields(self.Config)}
         if unknown:
-            raise ValueError(f"state: checkpoint has unknown option(s) {', '.join(sorted(map(str, unknown)))}")
+            names = ", ".join(sorted(map(str, unknown)))
+            raise ValueError(f"state: checkpoint has unknown option(s) {names}")
         try:
             loaded = config_to_dict(config_from_dict(type(self), cfg))
         except (TypeError, ValueError) as exc:
             raise ValueError(f"state: config: {exc}") from exc
         if loaded != config_to_dict(self.config):
             raise ValueError("state: checkpoint was made with another configuration")
+        bad_entropy = f"state: entropy must be a non-negative integer, got {state['entropy']!r}"
         try:
             entropy = int(state["entropy"]) if isinstance(state["entropy"], str) else state["entropy"]
         except ValueError as exc:
-            raise ValueError(f"state: entropy must be a non-negative integer, got {state['entropy']!r}") from exc
+            raise ValueError(bad_entropy) from exc
         if not is_int(entropy) or entropy < 0:
-            raise ValueError(f"state: entropy must be a non-negative integer, got {state['entropy']!r}")
+            raise ValueError(bad_entropy)
         events = state["events"]
         if not isinstance(events, list | tuple):
             raise ValueError(f"state: events must be a list, got {type(events).__name__}")

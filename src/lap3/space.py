@@ -159,7 +159,7 @@ class Space:
         }
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> Space:
+    def from_dict(cls, d: Any) -> Space:
         """Inverse of :meth:`to_dict`.
 
         Raises:

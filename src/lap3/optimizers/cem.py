@@ -15,8 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from lap3._numerics import mean_std
 from lap3._checks import check_config_fields
+from lap3._numerics import mean_std
 from lap3.base import IntArray
 from lap3.optimizers._population import PopulationOptimizer
 from lap3.space import FloatArray
