@@ -13,6 +13,7 @@ def test_readme_python_blocks_run(capsys):
         exec(compile(code, "README.md", "exec"), {})
     out = capsys.readouterr().out
     assert "(10,) True 500" in out
+    assert "True (250, 2) {'latent': 'none', 'success': 'strict'}" in out
 
 
 def test_readme_names_the_two_commands():

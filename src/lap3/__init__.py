@@ -8,9 +8,11 @@ from typing import TYPE_CHECKING, Any
 from lap3.base import Optimizer
 from lap3.checkpoint import load_checkpoint, save_checkpoint
 from lap3.minimize import History, ObjectiveError, maximize, minimize
+from lap3.planning.episode import Episode, run_episode
 from lap3.planning.planner import Planner
 from lap3.registry import available_methods, make_optimizer
 from lap3.space import Space
+from lap3.tasks.registry import available_tasks, make_task
 
 if TYPE_CHECKING:
     from lap3.optimizers.lap3 import LaP3Config
@@ -18,6 +20,7 @@ if TYPE_CHECKING:
 __version__ = "0.1.0"
 
 __all__ = [
+    "Episode",
     "History",
     "LaP3Config",
     "ObjectiveError",
@@ -25,10 +28,13 @@ __all__ = [
     "Planner",
     "Space",
     "available_methods",
+    "available_tasks",
     "load_checkpoint",
     "make_optimizer",
+    "make_task",
     "maximize",
     "minimize",
+    "run_episode",
     "save_checkpoint",
     "__version__",
 ]
