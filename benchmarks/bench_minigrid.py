@@ -20,7 +20,7 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import numpy as np  # noqa: E402
 
-from _trials import load_rows, run_missing  # noqa: E402
+from _trials import episode_row, load_rows, run_missing  # noqa: E402
 from lap3.envs.minigrid_tasks import TASKS as _GRID_TASKS  # noqa: E402
 from lap3.runner.tables_minigrid import PAPER_RETURNS  # noqa: E402
 
@@ -79,15 +79,8 @@ def method_options(label: str) -> tuple[str, dict[str, Any], str, float]:
 
 def one(task: str, label: str, seed: int, budget: int = BUDGET) -> dict[str, Any]:
     """One trial: :func:`lap3.planning.episode.run_episode` with the label's options."""
-    from lap3.planning.episode import run_episode
-
     method, opts, latent, rho = method_options(label)
-    if rho > 0:
-        opts["action_corr"] = rho
-    ep = run_episode(task, method, preset=None, budget=budget, seed=seed, options=opts,
-                     task_options={"latent": latent}, batch_size=BATCH)
-    return {"task": task, "method": label, "seed": seed, "budget": budget,
-            "success": ep.metrics["success"], "return": ep.metrics["return"], "wall": ep.wall_s}
+    return episode_row(task, label, seed, budget, method, opts, latent, rho, BATCH)
 
 def table(rows: list[dict[str, Any]], methods: list[str], tasks: list[str], budget: int = BUDGET) -> None:
     print(f"\nmean return ± s.e. / success % over environment seeds; budget {budget}; "
