@@ -57,7 +57,10 @@ print(opt.ask(2).tobytes().hex())
 
 
 def test_base_does_not_import_the_optimisers() -> None:
-    out = _fresh("import sys, lap3.base; print(any(m.startswith('lap3.optimizers') for m in sys.modules))")
+    """No import cycle: base.py never imports lap3.optimizers, and `import lap3` (base, registry,
+    minimize, planner, tasks, episodes) loads no optimiser until one is asked for by name."""
+    assert "lap3.optimizers" not in (ROOT / "src/lap3/base.py").read_text()
+    out = _fresh("import sys, lap3; print(any(m.startswith('lap3.optimizers') for m in sys.modules))")
     assert out.strip() == "False"
 
 

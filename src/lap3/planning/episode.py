@@ -20,7 +20,6 @@ from scipy.optimize import OptimizeResult
 
 from lap3.base import Optimizer
 from lap3.minimize import Callback, minimize
-from lap3.optimizers.presets import preset as named_preset
 from lap3.planning.planner import Planner
 from lap3.registry import get_optimizer_class
 from lap3.space import FloatArray
@@ -126,6 +125,8 @@ def run_episode(task: str | Any, method: str = "lap3", *, preset: str | None = "
         ValueError: for an unknown task, method, preset or option.
         lap3.ObjectiveError: when the objective fails (with the partial result).
     """
+    from lap3.optimizers.presets import preset as named_preset  # imports the optimisers
+
     klass = get_optimizer_class(method)
     name = task if isinstance(task, str) else type(task).__name__
     family = task_family_name(task) if isinstance(task, str) else _family_of(task)
