@@ -120,6 +120,18 @@ def test_cached_features_equal_full_recomputation(rollouts: dict[str, np.ndarray
     assert not np.array_equal(lc.CNNFeaturizer.from_layout(lay, seed=4).encode(frames[:2]), full[:2])
 
 
+@pytest.mark.parametrize("dense_below", [0.0, 1e12])
+def test_sparse_and_dense_pooling_give_the_same_bits(rollouts: dict[str, np.ndarray], dense_below: float,
+                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    lay = maze_like_layout()
+    default = lc.CNNFeaturizer.from_layout(lay, seed=3).encode(rollouts["frames"])
+    monkeypatch.setattr(lc, "DENSE_BELOW", dense_below)  # every layer sparse, or every layer dense
+    forced = lc.CNNFeaturizer.from_layout(lay, seed=3)
+    assert np.array_equal(forced.encode(rollouts["frames"]), default)
+    rendered = forced.encode_rollouts(rollouts["pos"], rollouts["head"], rollouts["alive"])
+    assert np.array_equal(rendered, default)
+
+
 def test_cnn_latent_centres_by_batch_mean() -> None:
     lat = make_latent("cnn", True)
     assert isinstance(lat, lc.CNNLatent) and lat.uses_features

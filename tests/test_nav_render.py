@@ -20,6 +20,7 @@ from lap3.envs.nav.render import (
     pose_features,
     render_frames,
     render_poses,
+    rollout_agent_pixels,
     rollout_frames,
     view_box,
 )
@@ -134,6 +135,15 @@ def test_frame_times_and_rollout_frames() -> None:
     assert np.array_equal(render_poses(lay, pose_features(pos, head, alive)), fr)
     with pytest.raises(ValueError, match="headings"):
         rollout_frames(lay, pos, head[:, :-1], alive)
+    for al in (alive, None):  # the agent pixels alone rebuild the frames
+        live, px = rollout_agent_pixels(lay, pos, head, al)
+        assert live.shape == (b, 3) and np.all(np.diff(px) > 0)
+        rebuilt = np.zeros((b, 3, 60, 80, 3), np.uint8)
+        rebuilt[live] = background(lay)
+        rebuilt.reshape(-1, 3)[px] = AGENT_COLOUR
+        assert np.array_equal(rebuilt, rollout_frames(lay, pos, head, al))
+    with pytest.raises(ValueError, match="alive"):
+        rollout_agent_pixels(lay, pos, head, alive[:, :-1])
 
 
 def test_bad_shapes_raise() -> None:

@@ -22,8 +22,11 @@ Both are computed exactly and sparsely: a live frame differs from a reference fr
 few pixels and a dead frame is all zeros, so an input is "a dense volume set by the pattern of dead
 frames" + "a few pixels". Each pattern's volume goes through the network once (cached tables); the
 pixels are scattered through each linear convolution and each max-pool is redone only in the
-windows they reach. A sample's features depend on that sample alone, bit for bit, however batched.
-:meth:`RandomCNN3D.forward` is the dense reference.
+windows they reach (or, on a small crowded grid, over the box of windows any pixel reaches: same
+bits). A sample's features depend on that sample alone, bit for bit, however batched.
+:meth:`RandomCNN3D.forward` is the dense reference. :meth:`CNNFeaturizer.encode_rollouts` does not
+draw the frames at all: it takes the agent's pixels from the renderer
+(:func:`lap3.envs.nav.render.rollout_agent_pixels`), giving :meth:`CNNFeaturizer.encode`'s bits.
 """
 from __future__ import annotations
 
@@ -69,14 +72,38 @@ def _grid_index(offset: IntArray, coords: IntArray, shape: tuple[int, ...]) -> I
     return idx.reshape(len(offset), 27)
 
 
-def _rows_matmul(a: F32, b: F32, block: int = 2048) -> F32:
-    """a @ b in fixed-shape row blocks: a row's result never depends on the other rows (bitwise)."""
+def _rows_matmul(a: F32, b: F32, block: int = 256) -> F32:
+    """a @ b in fixed-shape row blocks: a row's result never depends on the other rows (bitwise).
+
+    Full blocks are multiplied in place into the result; the last, partial one through a
+    zero-padded buffer of the same shape.
+    """
+    a = np.ascontiguousarray(a, np.float32)
     out = np.empty((len(a), b.shape[1]), np.float32)
-    buf = np.zeros((block, a.shape[1]), np.float32)
-    for s in range(0, len(a), block):
-        n = min(block, len(a) - s)
-        buf[:n] = a[s : s + n]
-        out[s : s + n] = (buf @ b)[:n]
+    full = len(a) - len(a) % block
+    for s in range(0, full, block):
+        np.matmul(a[s : s + block], b, out=out[s : s + block])
+    if full < len(a):
+        buf = np.zeros((block, a.shape[1]), np.float32)
+        buf[: len(a) - full] = a[full:]
+        out[full:] = (buf @ b)[: len(a) - full]
+    return out
+
+
+_TAPS = np.stack(np.unravel_index(np.arange(27), (3, 3, 3)), axis=1)
+"""The 27 taps (kt, ki, kj) of a 3x3x3 kernel in lexicographic order, the weights' flattening order."""
+
+DENSE_BELOW = 64.0
+"""A layer max-pools densely, over the box of windows that any changed input voxel reaches in every
+sample, when that box has at most this many (padded) voxels per changed input voxel, and sparsely,
+only in the windows each input reaches, otherwise. Both give the same bits; dense is faster for the
+small, crowded deeper layers."""
+
+
+def _flat(c: IntArray, shape: tuple[int, ...]) -> IntArray:
+    """Row-major flat index of coordinates c (..., 3) in a grid of ``shape`` (F, H, W)."""
+    _, h, w = shape
+    out: IntArray = (c[..., 0] * h + c[..., 1]) * w + c[..., 2]
     return out
 
 
@@ -111,9 +138,10 @@ class RandomCNN3D:
             xp = np.pad(np.asarray(x[s : s + step], np.float32), ((0, 0), (1, 1), (1, 1), (1, 1), (0, 0)))
             n, flat = len(xp), xp.reshape(-1, cin)
             n9 = len(flat) - 2 * wp - 2
-            x9 = np.empty((n9, 9 * cin), np.float32)
-            for k in range(9):
-                x9[:, k * cin : (k + 1) * cin] = flat[(k // 3) * wp + k % 3 :][:n9]
+            # Row r of x9: flat rows r + ki * wp + kj for (ki, kj) in order, kj and c adjacent in memory.
+            e = flat.strides[1]
+            x9 = np.ascontiguousarray(np.lib.stride_tricks.as_strided(
+                flat, (n9, 3, 3 * cin), (cin * e, wp * cin * e, e), writeable=False)).reshape(n9, 9 * cin)
             nout = n9 - 2 * hp * wp
             full = np.empty((len(flat), cout), np.float32)
             full[:nout] = x9[:nout] @ wk[0]
@@ -135,42 +163,95 @@ class RandomCNN3D:
         :meth:`forward` up to rounding. The sparse part: sample ``b`` (n,), voxel ``q`` (n, 3) as
         (frame, row, column), each at most once, channel values ``vals`` (n, Cin). ``work`` holds
         scratch buffers, all zeros between calls (reused: fresh pages would dominate the cost).
+        Each layer scatters the inputs' contributions, then max-pools either the windows within
+        their reach or, for a small crowded grid (:data:`DENSE_BELOW`), the whole grid: the same
+        bits either way.
         """
         vals = np.asarray(vals, np.float32)
-        ar3, last, shp = np.arange(3), vals, tuple(shape)
+        last, shp = vals, tuple(shape)
         for layer, w in enumerate(self.weights):
             cout, cin = w.shape[:2]
             grid = tuple(v + 2 for v in shp)  # padded by one voxel; tables hold -inf there
             osh = tuple((v + 1) // 2 for v in shp)
-            gsize, osize, msh = int(np.prod(grid)), int(np.prod(osh)), tuple(v + 2 for v in osh)
-            wm = w.transpose(1, 2, 3, 4, 0).reshape(cin, 27 * cout)
-            contrib = _rows_matmul(vals, wm)
-            # Input q feeds output q + 1 - tap: padded coordinate q + 2 - tap.
-            cidx = (_grid_index(b * gsize, q[:, :, None] + 2 - ar3, grid)[:, :, None] * cout
-                    + np.arange(cout)).ravel()
-            if len(work.get(layer, ())) < n_samples * gsize * cout:
-                work[layer] = np.zeros(n_samples * gsize * cout, np.float32)
-            np.add.at(work[layer], cidx, contrib.ravel())
-            canvas = work[layer][: n_samples * gsize * cout].reshape(-1, cout)
-            # Windows u within reach (|2u - q| <= 2; one spare candidate is harmless), padded by one.
-            u = np.minimum((q[:, :, None] - 1) // 2 + ar3, np.array(osh)[:, None]) + 1
-            mark = np.zeros(n_samples * int(np.prod(msh)), dtype=bool)
-            mark[_grid_index(b * int(np.prod(msh)), u, msh).ravel()] = True
-            bt, *uc = np.nonzero(mark.reshape(n_samples, *msh)[:, 1:-1, 1:-1, 1:-1])
-            ut = np.stack(uc, axis=1)
-            rel = _grid_index(np.zeros(len(bt), np.intp), 2 * ut[:, :, None] + ar3, grid)
-            v = (np.take(canvas, bt[:, None] * gsize + rel, axis=0)
-                 + np.take(tables.pre[layer], pids[bt][:, None] * gsize + rel, axis=0))
-            work[layer][cidx] = 0.0
-            v = v.reshape(len(v), 3, 3, 3, cout)  # separable max over the window's 27 voxels
-            for _ in range(3):  # frames, then rows, then columns: contiguous slices first
-                v = np.maximum(np.maximum(v[:, 0], v[:, 1]), v[:, 2])
-            base = np.take(tables.post[layer], pids[bt] * osize + np.ravel_multi_index(tuple(ut.T), osh), 0)
+            gsize, need = int(np.prod(grid)), n_samples * int(np.prod(grid)) * cout
+            if len(work.get(layer, ())) < need:
+                work[layer] = np.zeros(need, np.float32)
+            flat = work[layer][:need]
+            off = _flat(_TAPS, grid)  # each tap's offset on the padded grid
+            # Input q feeds output q + 1 - tap: padded coordinate q + 2 - tap, flat dst0 - off[tap].
+            dst0 = b * gsize + _flat(q + 2, grid)
+            contrib = _rows_matmul(vals, w.transpose(1, 2, 3, 4, 0).reshape(cin, 27 * cout))
+            # np.add.at adds in index order: each voxel sums its inputs' contributions from 0 in their
+            # order. With an even channel count, channel pairs go as complex64 (float32 adds).
+            h = cout // 2 if cout % 2 == 0 else cout
+            canvas = flat.view(np.complex64) if h != cout else flat
+            cidx = ((dst0 * h)[:, None] + (np.arange(h) - off[:, None] * h).ravel()).ravel()
+            np.add.at(canvas, cidx, (contrib.view(np.complex64) if h != cout else contrib).ravel())
+            # The windows within reach of any input: lo..hi per axis (|2u - q| <= 2).
+            qmax = q.max(axis=0, initial=-1)
+            lo = np.maximum((q.min(axis=0, initial=1 << 40) - 1) // 2, 0)
+            hi = np.minimum((qmax + 2) // 2, np.array(osh) - 1)
+            if len(b) and n_samples * np.prod(2 * (hi - lo) + 3) <= DENSE_BELOW * len(b):
+                bt, ut, v, base = self._pool_dense(layer, flat, pids, tables, n_samples, grid, osh, lo, hi)
+                y = flat.reshape(n_samples, *grid, cout)  # zero what the inputs reached: q .. q + 2
+                y[(slice(None), *(slice(2 * a, max(2 * z, m) + 3)
+                                  for a, z, m in zip(lo, hi, qmax, strict=True)))] = 0.0
+            else:
+                bt, ut, v, base = self._pool_sparse(layer, flat, b, q, pids, tables, n_samples, grid, osh,
+                                                    off)
+                canvas[cidx] = 0
             keep = (v != base).any(axis=1)  # v: the pooled values of the touched windows
             b, q, vals, shp, last = bt[keep], ut[keep], (v - base)[keep], osh, v[keep]
         out = tables.post[-1].reshape(-1, *shp, self.channels[-1])[pids]
         out[b, q[:, 0], q[:, 1], q[:, 2]] = last
         return np.ascontiguousarray(out.transpose(0, 4, 1, 2, 3)).reshape(n_samples, -1)
+
+    def _pool_sparse(self, layer: int, flat: F32, b: IntArray, q: IntArray, pids: IntArray,
+                     tables: PatternTables, n_samples: int, grid: tuple[int, ...], osh: tuple[int, ...],
+                     off: IntArray) -> tuple[IntArray, IntArray, F32, F32]:
+        """Max-pool of canvas + pre-pool table in the windows within reach of the inputs ``q``:
+        (sample, window (n, 3), pooled (n, C), the pattern's pooled values (n, C))."""
+        cout = self.channels[layer + 1]
+        gsize, osize, msh = int(np.prod(grid)), int(np.prod(osh)), tuple(v + 2 for v in osh)
+        # Windows u with |2u - q| <= 2: 3 per axis for even q, 2 for odd (padded by one).
+        cand = np.minimum(np.arange(3), 1 + (q[:, :, None] % 2 == 0))
+        u = np.minimum((q[:, :, None] - 1) // 2 + cand, np.array(osh)[:, None]) + 1
+        mark = np.zeros(n_samples * int(np.prod(msh)), dtype=bool)
+        mark[_grid_index(b * int(np.prod(msh)), u, msh).ravel()] = True
+        bt, *uc = np.nonzero(mark.reshape(n_samples, *msh)[:, 1:-1, 1:-1, 1:-1])
+        ut = np.stack(uc, axis=1)
+        rel = _flat(2 * ut, grid)[:, None] + off  # the window's 27 voxels, padded coordinates
+        v = np.take(flat.reshape(-1, cout), rel + (bt * gsize)[:, None], axis=0)
+        v += np.take(tables.pre[layer], rel + (pids[bt] * gsize)[:, None], axis=0)
+        v = v.reshape(len(v), 3, 3, 3, cout)  # separable max over the window's 27 voxels
+        for _ in range(3):  # frames, then rows, then columns
+            v = np.maximum(np.maximum(v[:, 0], v[:, 1]), v[:, 2])
+        base = np.take(tables.post[layer], pids[bt] * osize + _flat(ut, osh), 0)
+        return bt, ut, v, base
+
+    def _pool_dense(self, layer: int, flat: F32, pids: IntArray, tables: PatternTables, n_samples: int,
+                    grid: tuple[int, ...], osh: tuple[int, ...], lo: IntArray,
+                    hi: IntArray) -> tuple[IntArray, IntArray, F32, F32]:
+        """:meth:`_pool_sparse` over the whole box of windows ``lo..hi`` (per axis) of every sample:
+        the same maxima in the same order, so the same bits; untouched windows equal their table
+        values and drop out as unchanged."""
+        cout = self.channels[layer + 1]
+        box = (slice(None), *(slice(2 * a, 2 * z + 3) for a, z in zip(lo, hi, strict=True)))
+        pre = tables.pre[layer].reshape(-1, *grid, cout)[box]
+        y = flat.reshape(n_samples, *grid, cout)[box]
+        y = y + (pre[pids[0]] if (pids == pids[0]).all() else pre[pids])
+        for ax, m in enumerate(hi - lo + 1, start=1):  # frames, then rows, then columns
+            sl: list[slice] = [slice(None)] * 5
+            three = []
+            for d in range(3):
+                sl[ax] = slice(d, d + 2 * int(m) - 1, 2)
+                three.append(y[tuple(sl)])
+            y = np.maximum(np.maximum(three[0], three[1]), three[2])
+        base = tables.post[layer].reshape(-1, *osh, cout)[
+            (slice(None), *(slice(a, z + 1) for a, z in zip(lo, hi, strict=True)))][pids]
+        bt, *uc = np.nonzero((y != base).any(axis=-1))
+        idx = (bt, *uc)
+        return bt, np.stack(uc, axis=1) + lo, y[idx], base[idx]
 
 
 class PatternTables:
@@ -180,8 +261,9 @@ class PatternTables:
     def __init__(self, cnn: RandomCNN3D, volume: Callable[[NDArray[np.bool_]], F32]) -> None:
         self.cnn, self.volume = cnn, volume
         self.ids: dict[bytes, int] = {}
-        self.pre: list[F32] = []
+        self.pre: list[F32] = []  # views of the first len(ids) patterns' rows of the buffers
         self.post: list[F32] = []
+        self._bufs: list[F32] = []  # pre and post per layer, room for a doubling number of patterns
 
     def ids_of(self, dead: NDArray[np.bool_]) -> IntArray:
         """Pattern ids of the rows of ``dead`` (B, F), computing the tables of new patterns."""
@@ -197,11 +279,19 @@ class PatternTables:
                 y = max_pool3d(pre)
                 pres.append(pad.reshape(-1, pad.shape[-1]))
                 posts.append(y[0].reshape(-1, y.shape[-1]))
-            self.ids[row.tobytes()] = len(self.ids)
-            if self.pre:  # stacked once per new pattern (at most F + 1 for rendered rollouts)
-                pres = [np.concatenate(ab) for ab in zip(self.pre, pres, strict=True)]
-                posts = [np.concatenate(ab) for ab in zip(self.post, posts, strict=True)]
-            self.pre, self.post = pres, posts
+            k = len(self.ids)
+            self.ids[row.tobytes()] = k
+            new = pres + posts
+            if not self._bufs or len(self._bufs[0]) < (k + 1) * len(new[0]):  # grow by doubling
+                cap = max(2 * k, 1)
+                old = self._bufs
+                self._bufs = [np.empty((cap * len(a), a.shape[1]), np.float32) for a in new]
+                for o, bnew, a in zip(old, self._bufs, new, strict=False):
+                    bnew[: k * len(a)] = o[: k * len(a)]
+            for buf, a in zip(self._bufs, new, strict=True):
+                buf[k * len(a) : (k + 1) * len(a)] = a
+            views = [buf[: (k + 1) * len(a)] for buf, a in zip(self._bufs, new, strict=True)]
+            self.pre, self.post = views[: len(pres)], views[len(pres) :]
         return np.array([self.ids[r.tobytes()] for r in uniq], dtype=np.intp)[inv.reshape(-1)]
 
 
@@ -283,16 +373,41 @@ class CNNFeaturizer:
 
     def encode_rollouts(self, positions: FloatArray, headings: FloatArray, alive: NDArray[np.bool_] | None,
                         every: int = 20) -> F32:
-        """Render and encode rollouts (B, H+1, ...), in chunks: the objective's per-candidate features."""
-        from lap3.envs.nav.render import rollout_frames
+        """Encode rollouts (B, H+1, ...) as :meth:`encode` of their frames does, bit for bit, in chunks:
+        the objective's per-candidate features.
+
+        The frames are not drawn: the renderer's agent pixels of the live frames
+        (:func:`~lap3.envs.nav.render.rollout_agent_pixels`) are the only ones that differ from the
+        background, and dead frames are all zeros.
+        """
+        from lap3.envs.nav.render import AGENT_COLOUR, rollout_agent_pixels
 
         if self.layout is None:
             raise ValueError("encode_rollouts: build the featurizer with CNNFeaturizer.from_layout")
-        step = 8 * self.chunk
-        parts = [self.encode(rollout_frames(self.layout, positions[s : s + step], headings[s : s + step],
-                                            None if alive is None else alive[s : s + step], every))
-                 for s in range(0, len(positions), step)]
-        return np.concatenate(parts, axis=0)
+        (h, w), n = self.background.shape[:2], len(positions)
+        agent = np.array(AGENT_COLOUR, np.uint8)
+        delta = (agent.astype(np.float32) - self._bg32).reshape(-1, 3)  # as encode's delta, per pixel
+        shows = (self.background != agent).any(axis=2).reshape(-1)  # pixels the agent changes
+        out: F32 | None = None
+        for s in range(0, n, self.chunk):
+            live, px = rollout_agent_pixels(self.layout, positions[s : s + self.chunk],
+                                            headings[s : s + self.chunk],
+                                            None if alive is None else alive[s : s + self.chunk], every)
+            f = live.shape[1]
+            if out is None:
+                out = np.empty((n, self.n_features(f)), np.float32)
+            bt, p = np.divmod(px, h * w)
+            on = shows[p]
+            bt, p = bt[on], p[on]
+            b, t = np.divmod(bt, f)
+            i, j = np.divmod(p, w)
+            out[s : s + len(live)] = self.cnn.forward_sparse(b, np.stack([t, i, j], axis=1), delta[p],
+                                                             self._tables.ids_of(~live), self._tables,
+                                                             len(live), (f, h, w), self._work)
+        if out is None:  # no rollouts: still check the shapes
+            live, _ = rollout_agent_pixels(self.layout, positions, headings, alive, every)
+            out = np.empty((0, self.n_features(live.shape[1])), np.float32)
+        return out
 
 
 class CNNLatent:

@@ -182,6 +182,27 @@ def frame_times(horizon: int, every: int = FRAME_EVERY) -> NDArray[np.intp]:
     return np.arange(0, horizon + 1, every, dtype=np.intp)
 
 
+def _frame_poses(positions: FloatArray, headings: FloatArray, alive: NDArray[np.bool_] | None,
+                 every: int) -> tuple[FloatArray, FloatArray, NDArray[np.bool_] | None, int]:
+    """Checked poses of B rollouts at :func:`frame_times`: positions (B F, 2), headings (B F,),
+    liveness (B, F) or None, and F."""
+    pos = np.asarray(positions, dtype=np.float64)
+    if pos.ndim != 3 or pos.shape[2] != 2:
+        raise ValueError(f"positions: expected shape (B, H+1, 2), got {pos.shape}")
+    b, t1 = pos.shape[:2]
+    head = np.asarray(headings, dtype=np.float64)
+    if head.shape != (b, t1):
+        raise ValueError(f"headings: expected shape ({b}, {t1}), got {head.shape}")
+    ft = frame_times(t1 - 1, every)
+    al = None
+    if alive is not None:
+        al_full = np.asarray(alive, dtype=bool)
+        if al_full.shape != (b, t1):
+            raise ValueError(f"alive: expected shape ({b}, {t1}), got {al_full.shape}")
+        al = al_full[:, ft]
+    return pos[:, ft].reshape(-1, 2), head[:, ft].reshape(-1), al, len(ft)
+
+
 def rollout_frames(layout: NavLayout, positions: FloatArray, headings: FloatArray,
                    alive: NDArray[np.bool_] | None = None, every: int = FRAME_EVERY) -> UInt8Array:
     """Frames of B rollouts at :func:`frame_times` (docs/tasks.md §6: every 20 steps, zeros after an end).
@@ -196,22 +217,22 @@ def rollout_frames(layout: NavLayout, positions: FloatArray, headings: FloatArra
     Returns:
         uint8 array (B, F, 60, 80, 3) with F = len(frame_times(H, every)).
     """
-    pos = np.asarray(positions, dtype=np.float64)
-    if pos.ndim != 3 or pos.shape[2] != 2:
-        raise ValueError(f"positions: expected shape (B, H+1, 2), got {pos.shape}")
-    b, t1 = pos.shape[:2]
-    head = np.asarray(headings, dtype=np.float64)
-    if head.shape != (b, t1):
-        raise ValueError(f"headings: expected shape ({b}, {t1}), got {head.shape}")
-    ft = frame_times(t1 - 1, every)
-    al = None
-    if alive is not None:
-        al_full = np.asarray(alive, dtype=bool)
-        if al_full.shape != (b, t1):
-            raise ValueError(f"alive: expected shape ({b}, {t1}), got {al_full.shape}")
-        al = al_full[:, ft].reshape(-1)
-    frames = render_frames(layout, pos[:, ft].reshape(-1, 2), head[:, ft].reshape(-1), al)
-    return frames.reshape(b, len(ft), FRAME_HEIGHT, FRAME_WIDTH, 3)
+    pos, head, al, f = _frame_poses(positions, headings, alive, every)
+    frames = render_frames(layout, pos, head, None if al is None else al.reshape(-1))
+    return frames.reshape(-1, f, FRAME_HEIGHT, FRAME_WIDTH, 3)
+
+
+def rollout_agent_pixels(layout: NavLayout, positions: FloatArray, headings: FloatArray,
+                         alive: NDArray[np.bool_] | None = None,
+                         every: int = FRAME_EVERY) -> tuple[NDArray[np.bool_], NDArray[np.intp]]:
+    """What :func:`rollout_frames` draws, without drawing it: the live frames (B, F) and the flat
+    indices into (B, F, 60, 80) of the pixels it paints :data:`AGENT_COLOUR`, ascending. Every other
+    pixel of a live frame is the :func:`background`'s; dead frames are all zeros.
+    """
+    pos, head, al, f = _frame_poses(positions, headings, alive, every)
+    live = np.ones((len(pos) // f, f), dtype=bool) if al is None else al
+    ids = np.flatnonzero(live)
+    return live, _agent_pixels(layout, pos[ids], head[ids], ids)
 
 
 def pose_features(positions: FloatArray, headings: FloatArray, alive: NDArray[np.bool_] | None = None,
