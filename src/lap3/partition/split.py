@@ -109,9 +109,24 @@ class SplitResult:
 
 
 def _zscore(A: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-    mean, scale = mean_std(A)  # finite even for |values| near 1e308
-    scale = np.where(scale > 1e-12 * (1.0 + np.abs(mean)), scale, 1.0)
-    return _standardize(A, mean, scale), mean, scale
+    # Fast path: numpy's own mean and std arithmetic (same bits as A.mean(0), A.std(0)) with
+    # the centred matrix computed once and reused for the z-scores.
+    with np.errstate(over="ignore", invalid="ignore"):
+        mean = np.add.reduce(A, axis=0) / A.shape[0]
+        d = A - mean
+        sq = np.multiply(d, d)
+        std = np.sqrt(np.add.reduce(sq, axis=0) / A.shape[0])
+    if not (np.all(np.isfinite(mean)) and np.all(np.isfinite(std))):
+        mean, std = mean_std(A)  # finite even for |values| near 1e308
+        d = None
+    scale = np.where(std > 1e-12 * (1.0 + np.abs(mean)), std, 1.0)
+    if d is None:
+        return _standardize(A, mean, scale), mean, scale
+    with np.errstate(over="ignore", invalid="ignore"):
+        out = np.divide(d, scale, out=d)
+    if not np.all(np.isfinite(out)):
+        out = _standardize(A, mean, scale)
+    return out, mean, scale
 
 
 def _standardize(A: FloatArray, mean: FloatArray, scale: FloatArray) -> FloatArray:
@@ -187,10 +202,12 @@ def split_node(Z: FloatArray, utility: FloatArray, rng: np.random.Generator,
         return None
     if config.standardize:
         Zs, mean, scale = _zscore(Z)
-        P = Zs / np.sqrt(k)
+        # [Zs / sqrt(k), w * zscore(u)] written into one array (no hstack copy of the latents)
+        P = np.empty((n, k + 1 if config.use_value else k))
+        np.divide(Zs, np.sqrt(k), out=P[:, :k])
         if config.use_value:
             us, _, _ = _zscore(utility[:, None])
-            P = np.hstack([P, config.value_weight * us])
+            P[:, k] = config.value_weight * us[:, 0]
     else:
         mean, scale = np.zeros(k), np.ones(k)
         Zs = Z
