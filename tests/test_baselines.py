@@ -97,7 +97,8 @@ def test_checkpoint_resume_is_exact(method: str, space: str) -> None:
 
 
 @pytest.mark.parametrize("method", METHODS)
-def test_beats_random_search_with_half_the_budget(method: str) -> None:
+def test_beats_random_search_with_twice_the_budget(method: str) -> None:
+    """Median best Ackley-5D value at 300 evaluations against random search at 600."""
     task = make_task("ackley", dim=5)
     seeds = range(5)
 
