@@ -43,11 +43,9 @@ def speed() -> None:
     import gymnasium as gym
     import minigrid  # noqa: F401  (registers the ids)
 
-    import lap3
     import lap3.optimizers.lap3 as lap3_mod
     from lap3.envs import minigrid_tasks as mt
-    from lap3.optimizers.presets import preset
-    from lap3.registry import make_optimizer
+    from lap3.planning.episode import run_episode
     from lap3.tasks.minigrid import MiniGridObjective
 
     spec = mt.TASKS[TASK]
@@ -78,26 +76,23 @@ def speed() -> None:
 
     timed = part_timer(parts)
 
-    obj = MiniGridObjective(TASK, SEED, "cnn")
-    obj.rollout = timed("rollouts", obj.rollout)  # type: ignore[method-assign]
-    obj.features = timed("latent (CNN)", obj.features)  # type: ignore[method-assign]
-    opt = make_optimizer("lap3", obj.space, seed=SEED, **preset("paper", "lap3", "minigrid").method)
-    opt.rebuild = timed("rebuild (latent, root)", opt.rebuild)  # type: ignore[method-assign]
-    sel = lap3_mod.select_leaf
-    lap3_mod.select_leaf = timed("tree splits + selection", sel)  # nodes split lazily on the walk
-    opt.sampler.propose = timed("sampler", opt.sampler.propose)  # type: ignore[method-assign]
-    opt.sampler.observe = timed("sampler", opt.sampler.observe)  # type: ignore[method-assign]
-    t = time.perf_counter()
-    res = lap3.maximize(obj, budget=N, method=opt, vectorized=True, batch_size=20)
-    total = time.perf_counter() - t
-    lap3_mod.select_leaf = sel
-    print(f"\nLaP3 {TASK} seed {SEED}, {N} rollouts: {total:.2f} s, return {obj.outcome(res.x)['return']:g}")
+    # Both trials by run_episode (the paper preset); parts timed by patching the classes.
+    patches = [(MiniGridObjective, "rollout", "rollouts"), (MiniGridObjective, "features", "latent (CNN)"),
+               (lap3_mod.LaP3, "rebuild", "rebuild (latent, root)"),
+               (lap3_mod.LaP3, "_walk", "tree splits + selection"),  # nodes split lazily on the walk
+               (lap3_mod.CMAESSampler, "propose", "sampler"), (lap3_mod.CMAESSampler, "observe", "sampler")]
+    saved = [(cls, name, getattr(cls, name)) for cls, name, _ in patches]
+    for cls, name, label in patches:
+        setattr(cls, name, timed(label, getattr(cls, name)))
+    try:
+        ep = run_episode(TASK, "lap3", preset="paper", budget=N, seed=SEED, batch_size=20)
+    finally:
+        for cls, name, orig in saved:
+            setattr(cls, name, orig)
+    total = ep.wall_s
+    print(f"\nLaP3 {TASK} seed {SEED}, {N} rollouts: {total:.2f} s, return {ep.metrics['return']:g}")
     for k, v in parts.items():
         print(f"  {k:24s} {v:6.2f} s ({100 * v / total:4.1f}%)")
     print(f"  {'other (ask/tell, glue)':24s} {total - sum(parts.values()):6.2f} s")
-    obj0 = MiniGridObjective(TASK, SEED, "none")
-    t = time.perf_counter()
-    lap3.maximize(obj0, obj0.space, N, method="cmaes", seed=SEED, vectorized=True, batch_size=20,
-                  **preset("paper", "cmaes", "minigrid").method)
-    cma = time.perf_counter() - t
+    cma = run_episode(TASK, "cmaes", preset="paper", budget=N, seed=SEED, batch_size=20).wall_s
     print(f"CMA-ES, same budget and batch, no latent: {cma:.2f} s; LaP3/CMA-ES {total / cma:.2f}x")
