@@ -161,6 +161,9 @@ def test_wall_between_hand_cases() -> None:
     wall = np.array([[1.0, -1.0, 1.2, 1.0]])
     pts = np.array([[0.0, 0.0], [0.0, 2.0], [2.0, 0.0], [1.1, 3.0], [0.0, 1.0]])
     assert wall_between(pts, np.array([3.0, 0.0]), wall).tolist() == [True, False, False, False, True]
+    # grazing: a segment that only touches the wall's corner does not cross it
+    assert not wall_between(np.array([[0.0, 2.0]]), np.array([1.0, 1.0]), wall)[0]
+    assert wall_between(np.array([[0.0, 2.0]]), np.array([1.1, 0.9]), wall)[0]
 
 
 def test_cli_plan_honours_the_preset(capsys: pytest.CaptureFixture[str]) -> None:
