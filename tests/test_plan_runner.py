@@ -145,7 +145,7 @@ def test_unavailable_family_is_named() -> None:
         with pytest.raises(ValueError, match=r"unavailable task families: test-missing"):
             make_task("nope-task")
     finally:
-        from lap3.runner.experiments import TASK_FAMILIES
+        from lap3.tasks.registry import TASK_FAMILIES
 
         del TASK_FAMILIES["test-missing"]
 

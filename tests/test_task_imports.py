@@ -8,7 +8,7 @@ from collections.abc import Callable, Iterator
 
 import pytest
 
-from lap3.runner.experiments import TASK_FAMILIES, available_tasks, register_task_family, task_family
+from lap3.tasks.registry import TASK_FAMILIES, available_tasks, register_task_family, task_family
 
 
 def _never_built(name: str, **kwargs: object) -> object:

@@ -27,16 +27,12 @@ import lap3
 from lap3.minimize import ObjectiveError, minimize
 from lap3.registry import available_methods, get_optimizer_class, make_optimizer
 from lap3.runner.execute import run_experiment
-from lap3.runner.experiments import (
-    available_experiments,
-    available_tasks,
-    get_experiment,
-)
+from lap3.runner.experiments import available_experiments, get_experiment
 from lap3.runner.insight import MAX_WALL_S, write_insight
 from lap3.runner.report import MissingDependencyError, format_table, write_csv, write_plots
 from lap3.runner.rerun import RerunMismatchWarning
 from lap3.runner.store import DEFAULT_DB, NotAResultsDatabaseError, ResultStore
-from lap3.tasks.registry import make_task
+from lap3.tasks.registry import available_tasks, make_task
 
 EPILOG = f"""\
 examples:

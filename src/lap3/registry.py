@@ -7,8 +7,9 @@ and this module imports no optimiser (no import cycle with :mod:`lap3.base`).
 
 from __future__ import annotations
 
-import importlib
 from typing import TYPE_CHECKING, Any
+
+from lap3._lazy import resolve
 
 if TYPE_CHECKING:
     from lap3.base import Optimizer
@@ -53,8 +54,7 @@ def get_optimizer_class(method: str) -> type[Optimizer]:
     if key not in _BUILTIN:
         choices = ", ".join(available_methods())
         raise ValueError(f"method: unknown optimiser {method!r}; choose from {choices}")
-    mod, attr = _BUILTIN[key].split(":")
-    klass: type[Optimizer] = getattr(importlib.import_module(mod), attr)
+    klass: type[Optimizer] = resolve(_BUILTIN[key])
     _REGISTRY[key] = klass
     return klass
 

@@ -13,10 +13,10 @@ appendix H.1; :mod:`lap3.latents.nav_cnn`), ``cnn-authors`` and ``nav-cnn-author
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Callable
 from typing import Any
 
+from lap3._lazy import resolve
 from lap3.latents.base import FeatureLatent, IdentityLatent, LatentMap, PCALatent
 
 LatentFactory = Callable[..., LatentMap]
@@ -40,10 +40,8 @@ def _pca_features(latent_dim: int | None = None, **kw: Any) -> LatentMap:
 
 def _lazy(target: str, *fixed: Any) -> LatentFactory:
     """A factory that imports ``module:attr`` when first called."""
-    mod, attr = target.split(":")
-
     def make(*args: Any, **kw: Any) -> LatentMap:
-        factory = getattr(importlib.import_module(mod), attr)
+        factory = resolve(target)
         kw.pop("latent_dim", None)
         return factory(*fixed, *args, **kw)
 

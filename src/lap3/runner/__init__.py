@@ -17,10 +17,8 @@ from lap3.runner.experiments import (
     Reference,
     Setting,
     available_experiments,
-    available_tasks,
     get_experiment,
     register_experiment,
-    register_task_family,
 )
 from lap3.runner.insight import write_insight
 from lap3.runner.report import (
@@ -34,6 +32,7 @@ from lap3.runner.rerun import Rerun, rerun_trial
 from lap3.runner.store import DEFAULT_DB, ResultStore, TrialRecord
 from lap3.runner.tables import nav_grid  # registers the paper's tables and the nav tasks
 from lap3.runner.tables_minigrid import minigrid_grid  # registers the MiniGrid tables and tasks
+from lap3.tasks.registry import available_tasks, register_task_family
 
 __all__ = [
     "DEFAULT_DB",

@@ -33,10 +33,10 @@ from typing import Any
 from lap3.base import Optimizer
 from lap3.planning.episode import PLANNER_OPTIONS, resolve_latent, run_episode
 from lap3.registry import get_optimizer_class, make_optimizer
-from lap3.runner.experiments import Experiment, Setting, task_family
+from lap3.runner.experiments import Experiment, Setting
 from lap3.runner.store import ClaimOwner, ResultStore
 from lap3.space import FloatArray
-from lap3.tasks.registry import make_task
+from lap3.tasks.registry import make_task, task_family
 
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 

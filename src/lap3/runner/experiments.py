@@ -19,10 +19,6 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from lap3.tasks.registry import TASK_FAMILIES, available_tasks, register_task_family, task_family
-
-__all__ = ["TASK_FAMILIES", "available_tasks", "register_task_family", "task_family"]  # re-exported
-
 OptionItems = tuple[tuple[str, Any], ...]
 
 

@@ -10,11 +10,11 @@ own family. A family is ``names()`` (may raise ImportError naming the missing ex
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from lap3._lazy import resolve
 from lap3.tasks.base import PlanningTask, Task
 
 
@@ -41,10 +41,7 @@ def _lazy(target: str) -> Callable[..., Any]:
     mod, attr = target.split(":")
 
     def call(*args: Any, **kwargs: Any) -> Any:
-        obj: Any = importlib.import_module(mod)
-        for part in attr.split("."):
-            obj = getattr(obj, part)
-        return obj(*args, **kwargs)
+        return resolve(target)(*args, **kwargs)
 
     call.__qualname__ = call.__name__ = attr
     call.__module__ = mod
