@@ -46,7 +46,7 @@ ABLATIONS: dict[str, dict[str, Any]] = {
 }
 BUDGET = 2000
 BATCH = 20  # candidates per ask: rollouts are simulated in batches
-SPEED_PAIRS = 5  # alternating LaP3/CMA-ES pairs timed by --speed
+SPEED_PAIRS = 7  # seeds of the alternating LaP3/CMA-ES pairs timed by --speed
 
 
 def method_options(label: str, task: str) -> tuple[str, dict[str, Any], str, float]:
@@ -144,15 +144,17 @@ def speed() -> None:
     print(f"\nCMA-ES MazeS3 seed 0 (same budget and batch, no latent): {cma:.2f} s")
     print(f"ratio LaP3/CMA-ES: cnn latent {totals['cnn'] / cma:.2f}x, "
           f"positions latent {totals['positions'] / cma:.2f}x")
-    # Single trials vary by +-20 % on a shared machine: alternate the two methods and report
-    # the median of the per-pair ratios as well (no part timers, so no timing overhead).
+    # Single trials vary by +-20 % on a shared machine, and LaP3's split cost by seed (the tree
+    # path's node sizes): alternate the two methods on seeds 0 .. SPEED_PAIRS - 1 and report the
+    # median of the per-seed ratios (no part timers, so no timing overhead).
     ratios = []
-    for _ in range(SPEED_PAIRS):
-        a = run_episode("MazeS3", "lap3", preset="paper", budget=BUDGET, seed=0, batch_size=BATCH).wall_s
-        b = run_episode("MazeS3", "cmaes", preset="paper", budget=BUDGET, seed=0, batch_size=BATCH).wall_s
+    for seed in range(SPEED_PAIRS):
+        a = run_episode("MazeS3", "lap3", preset="paper", budget=BUDGET, seed=seed, batch_size=BATCH).wall_s
+        b = run_episode("MazeS3", "cmaes", preset="paper", budget=BUDGET, seed=seed, batch_size=BATCH).wall_s
         ratios.append(a / b)
-    print(f"alternating pairs (cnn latent): ratios {', '.join(f'{r:.2f}' for r in ratios)}; "
-          f"median {float(np.median(ratios)):.2f}x")
+        print(f"  seed {seed}: LaP3 {a:.2f} s, CMA-ES {b:.2f} s, ratio {a / b:.2f}", flush=True)
+    print(f"alternating pairs on seeds 0-{SPEED_PAIRS - 1} (cnn latent): median ratio "
+          f"{float(np.median(ratios)):.2f}x (range {min(ratios):.2f}-{max(ratios):.2f})")
 
 
 def main() -> None:

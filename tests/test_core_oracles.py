@@ -272,8 +272,12 @@ def test_svm_boundary_equals_sklearn_svc_decision_function(seed):
     # cluster ids are the split's own (which blob is 0 is arbitrary).
     y = res.labels
     svc = SVC(kernel="rbf", gamma=1.0 / 3, C=1.0).fit(Zs, y)
-    np.testing.assert_allclose(res.svm.decision(Zqs), svc.decision_function(Zqs), rtol=1e-7,
-                               atol=1e-9)
+    # The split fits libsvm on the precomputed kernel: the same problem, solved to libsvm's
+    # stopping tolerance (1e-3) along a path that rounding may change.
+    np.testing.assert_allclose(res.svm.decision(Zqs), svc.decision_function(Zqs), rtol=0, atol=2e-3)
+    ref = svc.decision_function(Zqs)
+    clear = np.abs(ref) > 5e-3
+    assert np.array_equal(res.svm.decision(Zqs)[clear] > 0, ref[clear] > 0)
     assert np.array_equal(res.predict(Zq), svc.predict(Zqs))
     # The good side holds the higher max utility.
     assert u[res.labels == res.good_label].max() == u.max()
@@ -299,8 +303,12 @@ def test_split_is_sklearn_svc_on_the_two_means_clusters_of_the_documented_input(
     svc = SVC(kernel="rbf", gamma=1.0 / k, C=1.0).fit(Zs, clusters)
     assert np.array_equal(res.labels, svc.predict(Zs))
     Zqs = (1.5 * rng.standard_normal((300, k)) - Z.mean(0)) / Z.std(0)
-    np.testing.assert_allclose(res.svm.decision(Zqs), svc.decision_function(Zqs), rtol=1e-7,
-                               atol=1e-9)
+    # The split fits libsvm on the precomputed kernel: the same problem, solved to libsvm's
+    # stopping tolerance (1e-3) along a path that rounding may change.
+    np.testing.assert_allclose(res.svm.decision(Zqs), svc.decision_function(Zqs), rtol=0, atol=2e-3)
+    ref = svc.decision_function(Zqs)
+    clear = np.abs(ref) > 5e-3
+    assert np.array_equal(res.svm.decision(Zqs)[clear] > 0, ref[clear] > 0)
 
 
 @pytest.mark.parametrize("seed", range(6))

@@ -267,10 +267,10 @@ class PatternTables:
 
     def ids_of(self, dead: NDArray[np.bool_]) -> IntArray:
         """Pattern ids of the rows of ``dead`` (B, F), computing the tables of new patterns."""
-        uniq, inv = np.unique(dead, axis=0, return_inverse=True)
-        for row in uniq:
-            if row.tobytes() in self.ids:
-                continue
+        rows = np.ascontiguousarray(dead, dtype=bool)
+        keys = [r.tobytes() for r in rows]  # a dict lookup per row (np.unique(axis=0) is slower)
+        for key in sorted(set(keys) - self.ids.keys()):  # new patterns, in a fixed order
+            row = np.frombuffer(key, dtype=bool)
             y = np.asarray(self.volume(row), np.float32)[None]
             pres, posts = [], []
             for layer in range(len(self.cnn.weights)):  # one sample at a time: bitwise reproducible
@@ -280,7 +280,7 @@ class PatternTables:
                 pres.append(pad.reshape(-1, pad.shape[-1]))
                 posts.append(y[0].reshape(-1, y.shape[-1]))
             k = len(self.ids)
-            self.ids[row.tobytes()] = k
+            self.ids[key] = k
             new = pres + posts
             if not self._bufs or len(self._bufs[0]) < (k + 1) * len(new[0]):  # grow by doubling
                 cap = max(2 * k, 1)
@@ -292,7 +292,7 @@ class PatternTables:
                 buf[k * len(a) : (k + 1) * len(a)] = a
             views = [buf[: (k + 1) * len(a)] for buf, a in zip(self._bufs, new, strict=True)]
             self.pre, self.post = views[: len(pres)], views[len(pres) :]
-        return np.array([self.ids[r.tobytes()] for r in uniq], dtype=np.intp)[inv.reshape(-1)]
+        return np.array([self.ids[key] for key in keys], dtype=np.intp).reshape(-1)
 
 
 def _changed_pixels(fr: U8, ref: U8) -> tuple[NDArray[np.bool_], tuple[IntArray, ...]]:
