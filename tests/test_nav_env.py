@@ -125,7 +125,7 @@ def test_four_rooms_symmetry_and_free_start(seed: int) -> None:
 @pytest.mark.parametrize("seed", SEEDS)
 def test_select_obj_distances(seed: int) -> None:
     lay = make_layout("SelectObj", seed)
-    assert np.all(np.abs(lay.start) <= 0.1)
+    assert np.all(np.abs(lay.start) <= 0.3)  # the authors' start box, docs/tasks.md §4
     near, far = np.linalg.norm(lay.goals - lay.start, axis=1)
     assert 4.0 <= near <= 4.5 and 5.0 <= far <= 5.5
     assert 3.0 <= np.linalg.norm(lay.goals[0] - lay.goals[1]) <= 4.0

@@ -191,7 +191,8 @@ def _maze(seed: int, rng: np.random.Generator) -> NavLayout:
                      np.array([0.0, 0.0, size, size]), start, goal[None, :], goal_size, 0.3, 216, True)
 
 
-# FourRooms free floor: four 6x6 corner rooms and four 2x2 corridors along the outer edge.
+# FourRooms free floor: four 6x6 corner rooms and four 2x2 corridors along the outer edge, each as
+# x_min, z_min, x_max, z_max. These are the 8 regions the start is drawn from (docs/tasks.md §3).
 FOUR_ROOMS_FREE = np.array([
     [-7.0, 1.0, -1.0, 7.0], [1.0, 1.0, 7.0, 7.0], [-7.0, -7.0, -1.0, -1.0], [1.0, -7.0, 7.0, -1.0],
     [-1.0, 5.0, 1.0, 7.0], [-1.0, -7.0, 1.0, -5.0], [-7.0, -1.0, -5.0, 1.0], [5.0, -1.0, 7.0, 1.0],
@@ -201,15 +202,24 @@ FOUR_ROOMS_CROSS = [[-1.0, -5.0, 1.0, 5.0], [-5.0, -1.0, 5.0, 1.0]]
 
 
 def _four_rooms(seed: int, rng: np.random.Generator) -> NavLayout:
+    """FourRooms layout; the start follows the authors' MiniWorld fork (docs/tasks.md §3).
+
+    A region of :data:`FOUR_ROOMS_FREE` (rooms and corridor squares) is chosen with probability
+    proportional to its area, the agent's centre is drawn uniformly in [min + r, max - r] per axis
+    of that region (r = :data:`AGENT_RADIUS`), and the draw (region and point) is repeated while
+    the agent's disc overlaps a wall. In this geometry the shrunk boxes keep the disc clear of
+    every wall (at most tangent), so no draw is rejected: a corridor square is picked with
+    probability 16/160. The goal is at -start.
+    """
     walls = np.array(_outer_walls(-7.0, -7.0, 7.0, 7.0) + FOUR_ROOMS_CROSS, dtype=np.float64)
     areas = (FOUR_ROOMS_FREE[:, 2] - FOUR_ROOMS_FREE[:, 0]) * (FOUR_ROOMS_FREE[:, 3] - FOUR_ROOMS_FREE[:, 1])
     no_objects = np.zeros((0, 2))
-    for _ in range(10_000):  # region by area, uniform inside, reject if the disc touches a wall
+    for _ in range(10_000):  # region by area, uniform in the box shrunk by r, reject wall contact
         box = FOUR_ROOMS_FREE[rng.choice(len(areas), p=areas / areas.sum())]
-        start = rng.uniform(box[:2], box[2:])
-        if not disc_hits(start[None, :], walls, no_objects, 0.0)[0]:
+        start = rng.uniform(box[:2] + AGENT_RADIUS, box[2:] - AGENT_RADIUS)
+        if not disc_hits(start[None, :], walls, no_objects, 0.0, radius=AGENT_RADIUS)[0]:
             break
-    else:  # pragma: no cover - acceptance is about 80 %
+    else:  # pragma: no cover - every draw is accepted in this geometry
         raise RuntimeError("FourRooms: could not place the agent")
     # Point symmetry: -start is free too, and an 0.8 box fits where a 0.4-radius disc does.
     return NavLayout("FourRooms", seed, walls, np.array([-7.0, -7.0, 7.0, 7.0]), start, -start[None, :],
@@ -217,11 +227,18 @@ def _four_rooms(seed: int, rng: np.random.Generator) -> NavLayout:
 
 
 def _select_obj(seed: int, rng: np.random.Generator) -> NavLayout:
+    """SelectObj layout (docs/tasks.md §4).
+
+    The start is uniform in [-0.3, 0.3]² around the room's centre, as in the authors' MiniWorld
+    fork (their ``uniform(5.7, 6.3)`` per axis in coordinates centred at 6; lap3's centre is 0).
+    The near box is 4-4.5 and the far box 5-5.5 from the start, the two 3-4 apart and inside the
+    room, all by rejection sampling.
+    """
     half = 6.0
     walls = np.array(_outer_walls(-half, -half, half, half), dtype=np.float64)
     goal_size = 0.1
     r_obj = goal_size * math.sqrt(2.0) / 2.0
-    start = rng.uniform(-0.1, 0.1, size=2)
+    start = rng.uniform(-0.3, 0.3, size=2)
     for _ in range(100_000):  # rejection sample (acceptance is about 8 %)
         ang = rng.uniform(0.0, 2.0 * math.pi, size=2)
         dist = np.array([rng.uniform(4.0, 4.5), rng.uniform(5.0, 5.5)])
