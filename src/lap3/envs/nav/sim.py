@@ -26,10 +26,23 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from lap3.envs.nav.layouts import FloatArray, NavLayout, disc_hits, make_layout, wall_between
+from lap3.envs.nav.layouts import (
+    AGENT_RADIUS,
+    FloatArray,
+    NavLayout,
+    disc_hits,
+    make_layout,
+    wall_between,
+)
 
 BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.int64]
+
+# Rollouts of at most this many sequences step each one in Python floats (:meth:`NavSim._rollout_scalar`),
+# bit-identical to the vectorised loop but free of NumPy's per-call overhead, which dominates at small B.
+# Measured (MazeS3, H = 200, one core): 0.5-1 ms per sequence, against 15-30 ms per vectorised call for
+# any B up to about 30; the threshold leaves B = 20 (a planner's usual batch) on the vectorised path.
+SCALAR_MAX_BATCH = 16
 
 
 @dataclass(frozen=True, eq=False)
@@ -123,6 +136,9 @@ class NavSim:
         self.layout = layout
         self._walls = np.ascontiguousarray(layout.walls, dtype=np.float64)
         self._objects = np.ascontiguousarray(layout.goals, dtype=np.float64)
+        # Python-float copies for the scalar stepper.
+        self._wall_tuples: tuple[tuple[float, ...], ...] = tuple(map(tuple, self._walls.tolist()))
+        self._object_tuples: tuple[tuple[float, ...], ...] = tuple(map(tuple, self._objects.tolist()))
         self._r_obj = layout.object_radius
         self._r_success = layout.success_radius
 
@@ -197,6 +213,9 @@ class NavSim:
                 terminal_at_horizon: bool = False) -> Rollout:
         """Simulate B open-loop action sequences from ``state`` (docs/tasks.md §1), vectorised over B.
 
+        Batches of at most :data:`SCALAR_MAX_BATCH` sequences run the same loop in Python floats
+        (:meth:`_rollout_scalar`), with bit-identical results.
+
         At most ``T - state.t`` actions are used (the episode's remaining steps); extra ones are
         ignored. With fewer actions than that, the episode is still running at the end and no
         timeout reward is paid, so the result equals repeated :meth:`step` calls; set
@@ -234,6 +253,9 @@ class NavSim:
         move[..., 0] = s * th[..., 1]  # dx = s tanh(a1)
         move[..., 1] = s * th[..., 0]  # dz = s tanh(a0)
         head = np.arctan2(a[:, :n, 0], a[:, :n, 1])
+        frame_steps = np.arange(0, H + 1, int(record_every), dtype=np.int64)
+        if B <= SCALAR_MAX_BATCH:
+            return self._rollout_scalar(state, move, head, H, terminal_at_horizon, frame_steps)
 
         positions = np.empty((B, H + 1, 2))
         headings = np.empty((B, H + 1))
@@ -281,5 +303,106 @@ class NavSim:
         if n < H:
             positions[:, n + 1:] = positions[:, n: n + 1]
             headings[:, n + 1:] = headings[:, n: n + 1]
-        frame_steps = np.arange(0, H + 1, int(record_every), dtype=np.int64)
+        return Rollout(returns, success, done, end_t, positions, headings, alive, frame_steps)
+
+    def _rollout_scalar(self, state: NavState, move: FloatArray, head: FloatArray, H: int,
+                        terminal_at_horizon: bool, frame_steps: IntArray) -> Rollout:
+        """The loop of :meth:`rollout` in Python floats, one sequence at a time (small B).
+
+        Bit-identical to the vectorised loop: every float expression keeps its NumPy counterpart's
+        operations and order (IEEE-754 double arithmetic either way); ``tanh`` and ``arctan2`` come
+        precomputed from NumPy (``move``, ``head``: (B, n, 2), (B, n)); the strict rule and the
+        timeout reward call the same NumPy functions, on the rare steps that need them.
+        """
+        B, n = head.shape
+        T = self.layout.horizon
+        early_end, strict = self.layout.early_end, self.strict
+        walls, objects = self._wall_tuples, self._object_tuples
+        radius = AGENT_RADIUS
+        rad2 = radius * radius  # as disc_hits
+        obj2 = (radius + self._r_obj) ** 2
+        r2 = self._r_success * self._r_success
+        gx, gz = objects[0] if early_end and objects else (0.0, 0.0)
+        x0, z0 = state.pos.tolist()
+        h0 = float(state.heading)
+        positions = np.empty((B, H + 1, 2))
+        headings = np.empty((B, H + 1))
+        alive = np.zeros((B, H + 1), dtype=bool)
+        returns = np.zeros(B)
+        success = np.full(B, bool(state.success))
+        done = np.full(B, bool(state.done))
+        end_t = np.full(B, state.t, dtype=np.int64)
+        for b, (mv, hb) in enumerate(zip(move.tolist(), head.tolist(), strict=True)):
+            x, z, hd = x0, z0, h0
+            xs, zs, hs = [x], [z], [hd]
+            running, succ, ret, t = not state.done, bool(state.success), 0.0, state.t
+            for (mx, mz), hk in zip(mv, hb, strict=True):
+                if not running:
+                    break
+                t += 1
+                px = x + mx
+                pz = z + mz
+                hit = False
+                for w0, w1, w2, w3 in walls:
+                    # disc_hits: dx = max(max(w0 - px, px - w2), 0), dz alike, hit if dx*dx + dz*dz
+                    # < rad2. A term >= radius makes dx (dz) >= radius, so the (monotonically
+                    # rounded) sum is >= rad2: skipping such walls early changes no result.
+                    ax = w0 - px
+                    if ax >= radius:
+                        continue
+                    bx = px - w2
+                    if bx >= radius:
+                        continue
+                    az = w1 - pz
+                    if az >= radius:
+                        continue
+                    bz = pz - w3
+                    if bz >= radius:
+                        continue
+                    dx = ax if ax >= bx else bx
+                    dx = dx if dx >= 0.0 else 0.0
+                    dz = az if az >= bz else bz
+                    dz = dz if dz >= 0.0 else 0.0
+                    if dx * dx + dz * dz < rad2:
+                        hit = True
+                        break
+                if not hit:
+                    for ox0, oz0 in objects:
+                        ox = px - ox0
+                        oz = pz - oz0
+                        if ox * ox + oz * oz < obj2:
+                            hit = True
+                            break
+                if not hit:
+                    x, z = px, pz
+                hd = hk
+                xs.append(x)
+                zs.append(z)
+                hs.append(hd)
+                if early_end:
+                    dx = x - gx
+                    dz = z - gz
+                    if dx * dx + dz * dz < r2 and not (
+                            strict and wall_between(np.array([[x, z]]), self._objects[0], self._walls)[0]):
+                        ret += 1.0 - 0.2 * t / T
+                        succ, running = True, False
+                if t == T and running:
+                    fr = float(self.final_reward(np.array([[x, z]]))[0])
+                    ret += fr
+                    if not early_end:
+                        succ = fr > 0.0
+                    running = False
+            if terminal_at_horizon and running:
+                ret += float(self.final_reward(np.array([[x, z]]))[0])
+            m = len(xs)  # states of the episode: the start (if running) and one per step taken
+            positions[b, :m, 0] = xs
+            positions[b, :m, 1] = zs
+            positions[b, m:] = (x, z)
+            headings[b, :m] = hs
+            headings[b, m:] = hd
+            alive[b, :m] = not state.done
+            returns[b] = ret
+            success[b] = succ
+            done[b] = not running
+            end_t[b] = t
         return Rollout(returns, success, done, end_t, positions, headings, alive, frame_steps)
