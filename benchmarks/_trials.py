@@ -37,7 +37,8 @@ def run_missing(one: Callable[..., dict[str, Any]], jobs: Sequence[tuple[Any, ..
 
 
 def episode_row(task: str, label: str, seed: int, budget: int, method: str, opts: dict[str, Any],
-                latent: str, rho: float, batch: int) -> dict[str, Any]:
+                latent: str, rho: float, batch: int,
+                task_options: dict[str, Any] | None = None) -> dict[str, Any]:
     """One labelled planning trial by :func:`lap3.planning.episode.run_episode` (``rho > 0``:
     AR(1)-correlated action coordinates), as a JSON-lines record."""
     from lap3.planning.episode import run_episode
@@ -45,7 +46,7 @@ def episode_row(task: str, label: str, seed: int, budget: int, method: str, opts
     if rho > 0:
         opts = {**opts, "action_corr": rho}
     ep = run_episode(task, method, preset=None, budget=budget, seed=seed, options=opts,
-                     task_options={"latent": latent}, batch_size=batch)
+                     task_options={"latent": latent, **(task_options or {})}, batch_size=batch)
     return {"task": task, "method": label, "seed": seed, "budget": budget,
             "success": ep.metrics["success"], "return": ep.metrics["return"], "wall": ep.wall_s}
 

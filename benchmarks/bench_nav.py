@@ -31,37 +31,60 @@ PAPER = {  # table 5 (success %, 256 trials)
     "lap3-paper-cp2": (57.0, 89.1, 23.1), "lap3-paper-cp4": (53.5, 87.1, 45.3),
 }
 TASKS = ("MazeS3", "FourRooms", "SelectObj")
-METHODS = ("lap3", "lap3-paper", "cem", "cmaes", "random", "lamcts", "voot", "randdoot")
+METHODS = ("lap3", "lap3-paper", "cem", "cmaes", "random", "random-s8", "lamcts", "voot", "randdoot")
 """Labels: a registered method with its navigation preset; ``lap3`` is the recommended preset,
 ``lap3-paper`` the authors'. Suffixes: ``-ar`` searches AR(1)-correlated action coordinates
 (rho = AR_RHO, :class:`lap3.planning.action_noise.AR1Actions`), ``-s<sigma>`` sets CEM/CMA-ES's sigma,
 ``-pos`` partitions on the agent's positions instead of the CNN; ``-mean``, ``-nolatent``,
 ``-notree``, ``-noucb`` are LaP3's ablations of table 7, ``-cp<c>`` sets Cp (table 11),
 ``-L<n>`` caps the tree at n leaves and ``-dil`` splits the most diluted leaf first (appendix
-B.5; with ``-L<n>``)."""
+B.5; with ``-L<n>``); ``-nogrow``, ``-recomb``, ``-stdsplit``, ``-ge20``, ``-batch20`` and
+``-cnnbg`` revert one of the authors' code choices in ``lap3-paper`` (:data:`CODE_ABLATIONS`);
+``-strict`` counts a goal only with no wall between agent and goal (any method). ``random`` is
+the authors' random shooting (actions from N(0, 1)), ``random-s8`` the same from N(0, 8^2)."""
 AR_RHO = 0.9
 ABLATIONS: dict[str, dict[str, Any]] = {
     "mean": {"node_value": "mean"}, "nolatent": {"latent": "x"}, "notree": {"descend": False},
     "noucb": {"cp": 0.0},
 }
+CODE_ABLATIONS: dict[str, dict[str, Any]] = {
+    "nogrow": {"grow_leaves": False}, "recomb": {"warm_start": "recombine"},
+    "stdsplit": {"standardize": True, "kmeans_restarts": 2, "svm_max_samples": 500},
+    "ge20": {"leaf_size": 20},
+}
+"""The paper preset with one of the authors' code-level choices reverted to lap3's (issue 12's
+ablation rows; ``-batch20`` and ``-cnnbg`` revert the other two: 20 candidates per selection,
+and the cached CNN(frames - background) latent)."""
+PAPER_BATCH = 1  # the authors' LaP3: one candidate per selection
 BUDGET = 2000
 BATCH = 20  # candidates per ask: rollouts are simulated in batches
 SPEED_PAIRS = 7  # seeds of the alternating LaP3/CMA-ES pairs timed by --speed
 
 
-def method_options(label: str, task: str) -> tuple[str, dict[str, Any], str, float]:
-    """(registered method, options, latent of the objective, action correlation) of a label."""
+def method_options(label: str, task: str) -> tuple[str, dict[str, Any], str, float, int, dict[str, Any]]:
+    """(registered method, options, latent of the objective, action correlation, candidates per
+    ask, other task options) of a label."""
     from lap3.optimizers.presets import preset
 
     parts = label.split("-")
     base, mods = parts[0], parts[1:]
     rho = AR_RHO if "ar" in mods else 0.0
+    task_opts: dict[str, Any] = {"success": "strict"} if "strict" in mods else {}
     if base == "lap3":
-        latent = "positions" if "pos" in mods else "cnn"
-        opts = preset("paper" if "paper" in mods else "recommended", "lap3", "nav", task).method
-        for m in mods:  # table 7's ablations and table 11's Cp
+        paper = "paper" in mods
+        p = preset("paper" if paper else "recommended", "lap3", "nav", task)
+        opts = p.method
+        latent = "positions" if "pos" in mods else p.task.get("latent", "cnn")
+        batch = int(p.planner.get("batch_size", BATCH))
+        for m in mods:  # table 7's ablations, table 11's Cp, the authors' code choices
             if m in ABLATIONS:
                 opts.update(ABLATIONS[m])
+            elif m in CODE_ABLATIONS:
+                opts.update(CODE_ABLATIONS[m])
+            elif m == "batch20":
+                batch = BATCH
+            elif m == "cnnbg":
+                latent = "cnn"
             elif m.startswith("cp") and m[2:].replace(".", "").isdigit():
                 opts["cp"] = float(m[2:])
             elif m.startswith("L") and m[1:].isdigit():
@@ -70,18 +93,18 @@ def method_options(label: str, task: str) -> tuple[str, dict[str, Any], str, flo
                 opts["split_policy"] = "diluted"
         if "nolatent" in mods:
             latent = "none"
-        return "lap3", opts, latent, rho
+        return "lap3", opts, latent, rho, batch, task_opts
     opts = preset("paper", base, "nav", task).method
     for m in mods:
         if m.startswith("s") and m[1:].replace(".", "").isdigit():
             opts["sigma"] = float(m[1:])
-    return base, opts, "none", rho
+    return base, opts, "none", rho, BATCH, task_opts
 
 
 def one(task: str, label: str, seed: int, budget: int = BUDGET) -> dict[str, Any]:
     """One trial: :func:`lap3.planning.episode.run_episode` with the label's options."""
-    method, opts, latent, rho = method_options(label, task)
-    return episode_row(task, label, seed, budget, method, opts, latent, rho, BATCH)
+    method, opts, latent, rho, batch, task_opts = method_options(label, task)
+    return episode_row(task, label, seed, budget, method, opts, latent, rho, batch, task_opts)
 
 
 def table(rows: list[dict[str, Any]], methods: list[str], tasks: list[str], budget: int = BUDGET) -> None:
@@ -106,8 +129,10 @@ def table(rows: list[dict[str, Any]], methods: list[str], tasks: list[str], budg
 
 
 def speed() -> None:
-    """One LaP3 MazeS3 trial (the paper preset, CNN latent; and the positions latent) with its
-    time split by part, and a CMA-ES trial with the same rollouts, all by run_episode."""
+    """MazeS3 seed 0 by run_episode with the time split by part: LaP3's recommended preset (CNN
+    latent, then the positions latent), the paper preset (the authors' algorithm: one candidate
+    per selection, CNN(|frames - batch mean|) re-encoded at every rebuild), and CMA-ES; then
+    alternating recommended-LaP3 / CMA-ES pairs (same preset, budget and batch) on seeds 0-6."""
     from lap3.envs.nav.sim import NavSim
     from lap3.optimizers import lap3 as lap3_mod
     from lap3.planning.episode import run_episode
@@ -116,44 +141,45 @@ def speed() -> None:
     parts: dict[str, float] = {}
     totals: dict[str, float] = {}
     timed = part_timer(parts)
-    patches = [(NavSim, "rollout", "rollouts"), (lap3_mod.LaP3, "rebuild", "tree rebuild"),
+    patches = [(NavSim, "rollout", "rollouts"), (lap3_mod.LaP3, "rebuild", "tree rebuild (+ latent fit)"),
                (lap3_mod.LaP3, "_walk", "tree selection"),
                (lap3_mod.CMAESSampler, "propose", "sampler"), (lap3_mod.CMAESSampler, "observe", "sampler")]
     saved = [(cls, name, getattr(cls, name)) for cls, name, _ in patches]
-    for latent in ("cnn", "positions"):
+    runs = [("recommended", "cnn", None), ("recommended", "positions", None), ("paper", None, None)]
+    for name, latent, batch in runs:
         parts.clear()
-        for cls, name, label in patches:
-            setattr(cls, name, timed(label, getattr(cls, name)))
+        for cls, attr, label in patches:
+            setattr(cls, attr, timed(label, getattr(cls, attr)))
         feat = NavObjective.features
-        NavObjective.features = timed(  # type: ignore[method-assign]
-            "latent (render + CNN)" if latent == "cnn" else "latent (positions)", feat)
-        ep = run_episode("MazeS3", "lap3", preset="paper", budget=BUDGET, seed=0,
-                         task_options={"latent": latent}, batch_size=BATCH)
+        NavObjective.features = timed("latent features (render, CNN)", feat)  # type: ignore[method-assign]
+        ep = run_episode("MazeS3", "lap3", preset=name, budget=BUDGET, seed=0,
+                         task_options={"latent": latent} if latent else None, batch_size=batch)
         NavObjective.features = feat  # type: ignore[method-assign]
-        for cls, name, orig in saved:
-            setattr(cls, name, orig)
+        for cls, attr, orig in saved:
+            setattr(cls, attr, orig)
         total = ep.wall_s
-        print(f"\nLaP3 (paper preset) MazeS3 seed 0, latent {latent}: {total:.2f} s, success "
-              f"{ep.metrics['success']:.0f}")
+        used = ep.task_options.get("latent", "cnn")
+        key = f"{name}, latent {used}, {ep.planner_options['batch_size']} per ask"
+        print(f"\nLaP3 ({key}) MazeS3 seed 0: {total:.2f} s, success {ep.metrics['success']:.0f}")
         for k, v in parts.items():
-            print(f"  {k:24s} {v:6.2f} s ({100 * v / total:4.1f}%)")
-        print(f"  {'other (ask/tell, glue)':24s} {total - sum(parts.values()):6.2f} s")
-        totals[latent] = total
-    ep = run_episode("MazeS3", "cmaes", preset="paper", budget=BUDGET, seed=0, batch_size=BATCH)
+            print(f"  {k:30s} {v:6.2f} s ({100 * v / total:4.1f}%)")
+        print(f"  {'other (ask/tell, glue)':30s} {total - sum(parts.values()):6.2f} s")
+        totals[key] = total
+    ep = run_episode("MazeS3", "cmaes", preset="recommended", budget=BUDGET, seed=0)
     cma = ep.wall_s
-    print(f"\nCMA-ES MazeS3 seed 0 (same budget and batch, no latent): {cma:.2f} s")
-    print(f"ratio LaP3/CMA-ES: cnn latent {totals['cnn'] / cma:.2f}x, "
-          f"positions latent {totals['positions'] / cma:.2f}x")
+    print(f"\nCMA-ES (recommended preset) MazeS3 seed 0, same budget and batch: {cma:.2f} s")
+    for key, total in totals.items():
+        print(f"  ratio LaP3 ({key}) / CMA-ES: {total / cma:.2f}x")
     # Single trials vary by +-20 % on a shared machine, and LaP3's split cost by seed (the tree
     # path's node sizes): alternate the two methods on seeds 0 .. SPEED_PAIRS - 1 and report the
     # median of the per-seed ratios (no part timers, so no timing overhead).
     ratios = []
     for seed in range(SPEED_PAIRS):
-        a = run_episode("MazeS3", "lap3", preset="paper", budget=BUDGET, seed=seed, batch_size=BATCH).wall_s
-        b = run_episode("MazeS3", "cmaes", preset="paper", budget=BUDGET, seed=seed, batch_size=BATCH).wall_s
+        a = run_episode("MazeS3", "lap3", preset="recommended", budget=BUDGET, seed=seed).wall_s
+        b = run_episode("MazeS3", "cmaes", preset="recommended", budget=BUDGET, seed=seed).wall_s
         ratios.append(a / b)
         print(f"  seed {seed}: LaP3 {a:.2f} s, CMA-ES {b:.2f} s, ratio {a / b:.2f}", flush=True)
-    print(f"alternating pairs on seeds 0-{SPEED_PAIRS - 1} (cnn latent): median ratio "
+    print(f"alternating pairs on seeds 0-{SPEED_PAIRS - 1} (recommended, cnn latent): median ratio "
           f"{float(np.median(ratios)):.2f}x (range {min(ratios):.2f}-{max(ratios):.2f})")
 
 
@@ -163,7 +189,9 @@ def main() -> None:
     ap.add_argument("--tasks", default=",".join(TASKS))
     ap.add_argument("--methods", default=",".join(METHODS))
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--out", default="benchmarks/results/nav.jsonl")
+    ap.add_argument("--out", default="benchmarks/results/nav_authors.jsonl",
+                    help="records (nav.jsonl: the protocol before the authors' start regions, RS sigma "
+                         "and paper preset)")
     ap.add_argument("--budget", type=int, default=BUDGET, help="rollouts per trial (use its own --out)")
     ap.add_argument("--speed", action="store_true", help="time one trial by part instead")
     args = ap.parse_args()

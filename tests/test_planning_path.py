@@ -103,7 +103,8 @@ def test_run_episode_objective_and_planning() -> None:
     ep = run_episode("MazeS3", "cem", preset="recommended", budget=40, seed=1)
     assert ep.planning and ep.nfev == 40 and ep.x.shape == (216, 2)
     assert ep.task_options == {"latent": "none", "success": "strict"}
-    assert ep.planner_options == {"action_corr": 0.9} and set(ep.metrics) >= {"success", "return"}
+    assert ep.planner_options == {"action_corr": 0.9, "batch_size": 20}
+    assert set(ep.metrics) >= {"success", "return"}
     again = run_episode("MazeS3", "cem", preset="recommended", budget=40, seed=1)
     assert np.array_equal(ep.x, again.x)
 

@@ -34,6 +34,7 @@ from lap3.partition.tree import SPLIT_POLICIES, Node, PartitionTree
 from lap3.partition.ucb import select_leaf
 from lap3.partition.view import PartitionView
 from lap3.samplers import CMAESSampler, FlowSampler, InnerSampler, LeafContext, TuRBOSampler, UniformSampler
+from lap3.samplers.cmaes import WARM_STARTS
 from lap3.space import FloatArray
 
 # Child-stream keys (see Optimizer.child_rng).
@@ -47,7 +48,8 @@ class LaP3Config:
 
     Attributes:
         n_init: Initial samples (authors: 50; 5 for the 50-query compiler task).
-        leaf_size: N_thres: nodes with at least this many samples are split (authors: 20).
+        leaf_size: N_thres: nodes with at least this many samples are split (the authors split
+            nodes with more than 20 samples: 21).
         repartition_every: Evaluations between tree rebuilds (authors: 50).
         repartition_growth: Also wait for this fraction of the sample count between rebuilds
             (0 keeps the fixed interval; > 0 keeps rebuild cost bounded at large budgets).
@@ -64,7 +66,9 @@ class LaP3Config:
         standardize: Standardise clustering inputs (see :mod:`lap3.partition.split`).
         value_weight: Weight of the value column in 2-means.
         svm_c: First SVM C (retried x10 up to 1e10).
-        svm_max_samples: Cap on SVM training samples per node.
+        svm_max_samples: Cap on SVM training samples per node (None: all, as the authors).
+        kmeans_restarts: Restarts of each node's 2-means, best inertia kept (authors: 10, as
+            scikit-learn's KMeans).
         sampler: ``"cmaes"``, ``"uniform"`` or ``"turbo"`` (TuRBO-1 trust regions with a GP,
             the original LaMCTS's inner solver, appendix table 21; :mod:`lap3.samplers.turbo`).
         turbo_batch: Candidates per TuRBO Thompson-sampling batch.
@@ -72,6 +76,14 @@ class LaP3Config:
             each selection (authors).
         popsize: CMA-ES population (None: 4 + 3 ln D).
         top_k: Samples for the warm start (authors: 20).
+        warm_start: How a fresh CMA-ES starts from the leaf's best ``top_k`` samples:
+            ``"recombine"`` (lap3: mean = their log-weighted recombination) or ``"cma"`` (the
+            authors': a pycma run started at their mean is told them as one generation, so the
+            mean is pycma's weighted mean of the best half and the step size has had one
+            adaptation; :func:`lap3.samplers.cmaes.warm_start`).
+        grow_leaves: Append every told sample to the leaf it was proposed from and the leaf's
+            ancestors until the next rebuild, so later warm starts in that leaf see it (the
+            authors' back-propagation); False: a leaf keeps the samples it held at build time.
         sigma_mult: Warm-start step-size multiplier.
         sigma_min: Warm-start step-size floor (authors: 1 on their unbounded tasks).
         max_streams: CMA-ES runs kept alive at once.
@@ -118,12 +130,15 @@ class LaP3Config:
     standardize: bool = True
     value_weight: float = 1.0
     svm_c: float = 1.0
-    svm_max_samples: int = 500
+    svm_max_samples: int | None = 500
+    kmeans_restarts: int = 2
     sampler: str = "cmaes"
     turbo_batch: int = 5
     persist: bool = True
     popsize: int | None = None
     top_k: int = 20
+    warm_start: str = "recombine"
+    grow_leaves: bool = False
     sigma_mult: float = 1.0
     sigma_min: float = 0.0
     max_streams: int = 8
@@ -159,7 +174,7 @@ class LaP3Config:
 
         for name, low in (("n_init", 1), ("leaf_size", 4), ("repartition_every", 1),
                           ("top_k", 1), ("max_streams", 1), ("turbo_batch", 1), ("max_depth", 1),
-                          ("svm_max_samples", 8), ("tree_max_samples", 16),
+                          ("kmeans_restarts", 1), ("tree_max_samples", 16),
                           ("flow_layers", 1), ("flow_hidden", 1), ("flow_steps", 0),
                           ("flow_max_samples", 2)):
             pos_int(name, low)
@@ -184,6 +199,11 @@ class LaP3Config:
                              f"{self.sampling_latent!r}")
         if self.popsize is not None:
             pos_int("popsize", 2)
+        if self.svm_max_samples is not None:
+            pos_int("svm_max_samples", 8)
+        if self.warm_start not in WARM_STARTS:
+            raise ValueError(f"warm_start: expected one of {', '.join(map(repr, WARM_STARTS))}, got "
+                             f"{self.warm_start!r}")
         if self.max_leaves is not None:
             pos_int("max_leaves", 1)
         if self.split_policy not in SPLIT_POLICIES:
@@ -229,7 +249,7 @@ class LaP3(Optimizer):
                                         sigma_mult=c.sigma_mult, sigma_min=c.sigma_min,
                                         persist=c.persist, max_streams=c.max_streams,
                                         first_from_prior=c.first_from_prior,
-                                        first_wide=c.first_wide)
+                                        first_wide=c.first_wide, warm_start=c.warm_start)
         elif c.sampler == "turbo":
             self.sampler = TuRBOSampler(sspace, srng, batch=c.turbo_batch,
                                         max_regions=c.max_streams)
@@ -250,7 +270,8 @@ class LaP3(Optimizer):
         self._n_at_build = 0
         self._split = SplitConfig(use_value=c.cluster_on_value, standardize=c.standardize,
                                   value_weight=c.value_weight, svm_c=c.svm_c,
-                                  svm_max_samples=c.svm_max_samples)
+                                  svm_max_samples=c.svm_max_samples,
+                                  kmeans_restarts=c.kmeans_restarts)
         self._ticket_info: dict[int, tuple[int, list[Node], Any]] = {}
         self._tree_rows = np.zeros(0, dtype=np.intp)  # store row of each tree sample
         self._tree_best = -np.inf
@@ -372,8 +393,12 @@ class LaP3(Optimizer):
                 self.last_path = path
             leaf = path[-1]
             rows = self._tree_rows[leaf.indices]
+            util = tree.utility[leaf.indices]
+            if leaf.grown_rows:  # samples appended since the build (grow_leaves)
+                rows = np.concatenate([rows, np.asarray(leaf.grown_rows, dtype=np.intp)])
+                util = np.concatenate([util, np.asarray(leaf.grown_utility, dtype=float)])
             ctx = LeafContext(key=leaf.path, epoch=self._epoch, indices=rows,
-                              X=self.store.X[rows], utility=tree.utility[leaf.indices],
+                              X=self.store.X[rows], utility=util,
                               region=self._region_test(path),
                               holds_best=bool(tree.utility[leaf.indices].max() >= self._tree_best))
             Xs, tokens = self.sampler.propose(ctx, count)  # step 4
@@ -407,6 +432,9 @@ class LaP3(Optimizer):
                 for node in path:  # step 5: credit the leaf and its ancestors
                     node.pending -= 1
                     node.credit(-float(v))
+                    if self.config.grow_leaves:
+                        node.grown_rows.append(int(i))
+                        node.grown_utility.append(-float(v))
             toks.append(tok)
             vals.append(float(v))
             idxs.append(int(i))

@@ -6,12 +6,14 @@ navigation tasks and 1 elsewhere. :func:`preset` gives, for a method and a task,
 optimiser's options, the planner's options (planning tasks) and the task's options; the CLI,
 the runner, the benchmarks and :func:`lap3.make_optimizer` (``preset=``) all read them here.
 
-The paper's LaP3 (docs/algorithm.md): 50 initial samples, leaves of 20, a rebuild every 50
-evaluations, UCB on the node max with the authors' sqrt form and unnormalised values, a fresh
-CMA-ES warm-started from the selected leaf's best samples at each selection, step size at least
-1. lap3's recommended LaP3 normalises values by their observed range (one Cp for every task)
-and, on the navigation tasks, searches AR(1)-correlated action coordinates and counts a goal
-reached only with no wall between agent and goal (the strict success rule).
+The paper's LaP3 is the authors' released code (docs/algorithm.md, docs/protocol.md): 50
+initial samples, a rebuild every 50 evaluations, UCB on the node max with the authors' sqrt
+form and unnormalised values, a fresh CMA-ES warm-started from the selected leaf's best 20
+samples at each selection (step size at least 1), plus the choices of :data:`AUTHORS_CODE`
+and, on planning tasks, one candidate per selection. lap3's recommended LaP3 normalises values
+by their observed range (one Cp for every task) and, on the navigation tasks, searches
+AR(1)-correlated action coordinates and counts a goal reached only with no wall between agent
+and goal (the strict success rule).
 """
 
 from __future__ import annotations
@@ -28,18 +30,37 @@ PAPER_CP_DEFAULT = 2.0
 """The authors' Cp on MiniGrid (and on the navigation tasks but SelectObj)."""
 SIGMA_INIT = {"nav": 8.0, "minigrid": 1.0, "nav-policy": 1.0}
 """The initial spread of the population methods per family (the authors' sigma_init)."""
+PAPER_RS_SIGMA = 1.0
+"""The authors' random shooting on the navigation tasks: every action from N(0, 1) (their
+``cmaes_sigma_mult`` default; sigma_init = 8 is LaP3's initial spread only)."""
 ACTION_CORR = 0.9
 """Correlation of consecutive actions in the searched coordinates of the recommended navigation
 preset (:class:`lap3.planning.action_noise.AR1Actions`). With white-noise coordinates (the
 paper's) a random plan is a random walk that rarely leaves the start's neighbourhood; with
 rho = 0.9 every method measured (LaP3, CEM, CMA-ES) solved all three navigation tasks."""
 
-PAPER_LAP3: dict[str, Any] = dict(
+PAPER_TEXT_LAP3: dict[str, Any] = dict(
     n_init=50, leaf_size=20, repartition_every=50, repartition_growth=0.0, cp=PAPER_CP_DEFAULT,
     ucb="sqrt", normalize=False, node_value="max", sigma_min=1.0, persist=False)
+"""LaP3 as the paper describes it (appendix A, F.5): the tree, UCB and warm-started CMA-ES."""
+
+AUTHORS_CODE: dict[str, Any] = dict(
+    leaf_size=21, warm_start="cma", grow_leaves=True, standardize=False, kmeans_restarts=10,
+    svm_max_samples=None)
+"""Where the authors' released code fixes what the paper leaves open (docs/protocol.md):
+nodes split above 20 samples; the warm start is a CMA-ES told the leaf's best 20 as one
+generation; told samples join their leaf and its ancestors until the next rebuild; 2-means on
+the raw latent and value with 10 restarts; the SVM on every sample. On the planning families
+they also ask one candidate per selection (:data:`PAPER_PLANNER`) and, on navigation,
+partition on CNN(|frames - batch mean|) (the ``"cnn-authors"`` latent)."""
+
+PAPER_LAP3: dict[str, Any] = {**PAPER_TEXT_LAP3, **AUTHORS_CODE}
 """LaP3 as the authors ran it (planning families add ``latent="features"``)."""
 
-RECOMMENDED_PLANNING_LAP3: dict[str, Any] = {**PAPER_LAP3, "normalize": True, "cp": 0.5}
+PAPER_PLANNER: dict[str, Any] = {"batch_size": 1}
+"""The paper's LaP3 plans with one candidate per selection and evaluation (authors' code)."""
+
+RECOMMENDED_PLANNING_LAP3: dict[str, Any] = {**PAPER_TEXT_LAP3, "normalize": True, "cp": 0.5}
 """lap3's LaP3 for planning: the paper's fresh warm-started CMA-ES per selection, values
 normalised by their observed range so one Cp serves every task (Cp 0.5). Persistent CMA-ES runs
 were measured worse on navigation: in 432-500 dimensions with 2000 rollouts a run's step size
@@ -86,7 +107,8 @@ def lap3_options(name: str, family: str = "synthetic", task: str | None = None) 
     ``"synthetic"``: the paper's tree and UCB with the authors' default Cp 1 (``"paper"``), or
     :class:`~lap3.optimizers.lap3.LaP3Config`'s defaults (``"recommended"``). ``"nav"``:
     :data:`RECOMMENDED_PLANNING_LAP3` is recommended. MiniGrid and policy search: no setting has
-    been measured better than the paper's yet, so ``"recommended"`` is the paper's there.
+    been measured better than the paper's yet, so ``"recommended"`` is the paper's text
+    (:data:`PAPER_TEXT_LAP3`) there.
     """
     check_preset(name)
     _check_family(family)
@@ -95,7 +117,10 @@ def lap3_options(name: str, family: str = "synthetic", task: str | None = None) 
     if name == "recommended" and family == "nav":
         return {**RECOMMENDED_PLANNING_LAP3, "latent": "features"}
     cp = PAPER_CP.get(task or "", PAPER_CP_DEFAULT) if family in ("nav", "nav-policy") else PAPER_CP_DEFAULT
-    return {**PAPER_LAP3, "latent": "features", "cp": cp}
+    # Recommended on MiniGrid and policy search: the paper's text, as measured there (the
+    # authors' code-level choices have not been measured better on those families).
+    base = PAPER_LAP3 if name == "paper" else PAPER_TEXT_LAP3
+    return {**base, "latent": "features", "cp": cp}
 
 
 def lamcts_options(family: str = "synthetic", task: str | None = None) -> dict[str, Any]:
@@ -128,6 +153,8 @@ def preset(name: str, method: str, family: str = "synthetic", task: str | None =
         opts = lamcts_options(family, task)
     elif method in ("cem", "cmaes", "icem", "mppi") and family in SIGMA_INIT:
         opts = {"sigma": SIGMA_INIT[family]}
+    elif method == "random" and family == "nav" and name == "paper":
+        opts = {"sigma": PAPER_RS_SIGMA}
     else:
         opts = {}
     planner: dict[str, Any] = {}
@@ -137,6 +164,10 @@ def preset(name: str, method: str, family: str = "synthetic", task: str | None =
     if family == "nav" and name == "recommended":
         planner = {"action_corr": ACTION_CORR}
         task_opts["success"] = "strict"
+    if name == "paper" and method == "lap3" and family in ("nav", "minigrid"):
+        planner = dict(PAPER_PLANNER)
+        if family == "nav":
+            task_opts["latent"] = "cnn-authors"
     note = ""
     if name == "recommended" and method == "lap3" and family in ("minigrid", "nav-policy"):
         note = (f"the recommended LaP3 on {family} tasks is the paper's: no other setting has been "

@@ -49,7 +49,7 @@ class SplitConfig:
         svm_c: First SVM regularisation constant (retries multiply it by 10 up to 1e10).
         svm_max_samples: Train the SVM on at most this many samples (a stratified random
             subset); all samples are then assigned by its predictions. Keeps rebuilds
-            O(n) instead of O(n^2) at large budgets.
+            O(n) instead of O(n^2) at large budgets. None: every sample (the authors).
         kmeans_restarts: Restarts of 2-means (best inertia kept).
     """
 
@@ -57,7 +57,7 @@ class SplitConfig:
     standardize: bool = True
     value_weight: float = 1.0
     svm_c: float = 1.0
-    svm_max_samples: int = 500
+    svm_max_samples: int | None = 500
     kmeans_restarts: int = 2
 
 
@@ -270,7 +270,7 @@ def split_node(Z: FloatArray, utility: FloatArray, rng: np.random.Generator,
         return None
     # SVM on s(x) -> cluster (line 8), on a stratified subset for large nodes.
     train = np.arange(n)
-    if n > config.svm_max_samples:
+    if config.svm_max_samples is not None and n > config.svm_max_samples:
         frac = config.svm_max_samples / n
         parts = []
         for lab in (0, 1):

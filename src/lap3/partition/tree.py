@@ -54,6 +54,8 @@ class Node:
             as visits by UCB, so a batch or asynchronous asks spread over the tree).
         split: The boundary, once split; None for a leaf or an unsplittable node.
         children: (good, bad) once split.
+        grown_rows, grown_utility: Store rows and utilities of samples appended to this node
+            since the build (the authors' back-propagation, ``LaP3Config.grow_leaves``).
     """
 
     indices: IntArray
@@ -66,6 +68,8 @@ class Node:
     expanded: bool = False
     parent: Node | None = field(default=None, repr=False)
     pending: int = 0
+    grown_rows: list[int] = field(default_factory=list, repr=False)
+    grown_utility: list[float] = field(default_factory=list, repr=False)
 
     @property
     def depth(self) -> int:

@@ -118,7 +118,7 @@ def run_episode(task: str | Any, method: str = "lap3", *, preset: str | None = "
         seed: Environment seed of a planning task by name, and the optimiser's (planner's) seed.
         options: Method (and planner) options overriding the preset's.
         task_options: Task options overriding the preset's (task by name only).
-        batch_size: Candidates per ask (planning default :data:`PLAN_BATCH`).
+        batch_size: Candidates per ask (planning: default the preset's, else :data:`PLAN_BATCH`).
         executor, asynchronous, chunk_size, progress, callback: As :func:`lap3.minimize`.
 
     Raises:
@@ -145,12 +145,17 @@ def run_episode(task: str | Any, method: str = "lap3", *, preset: str | None = "
         h = opts.pop("horizon", task.horizon)  # the plan's own (the Planner passes it on)
         if h != task.horizon:
             raise ValueError(f"options: horizon {h!r} differs from the task's plan horizon {task.horizon}")
+        # Candidates per ask: the caller's, else the preset's (the paper's LaP3 asks one per
+        # selection, as the authors), else PLAN_BATCH.
+        bs = batch_size or planner_opts.pop("batch_size", None) or PLAN_BATCH
+        planner_opts.pop("batch_size", None)
         planner = Planner(klass.name, horizon=int(task.horizon), action_dim=int(task.action_dim),
                           evaluate=task.evaluate, budget=budget or PLAN_BUDGET,
                           sigma0=float(task.space.sigma0), seed=seed,
-                          batch_size=batch_size or PLAN_BATCH, progress=progress,
+                          batch_size=bs, progress=progress,
                           callback=callback, executor=executor, asynchronous=asynchronous,
                           chunk_size=chunk_size, **planner_opts, **opts)
+        planner_opts["batch_size"] = bs
         plan = planner.plan(task.initial_state())
         res = planner.last_result
         assert res is not None

@@ -158,23 +158,69 @@ class CMAStream:
                 del self._gens[g]
 
 
-def warm_start(X: FloatArray, utility: FloatArray, top_k: int, sigma_mult: float,
-               sigma_min: float, fallback_sigma: float) -> tuple[FloatArray, float]:
-    """Mean and step size from the leaf's best samples (docs/algorithm.md §6, the authors' warm start).
+WARM_STARTS = ("recombine", "cma")
+"""Warm-start rules of a fresh CMA-ES in a leaf (see :func:`warm_start`)."""
 
-    mean = the log-weighted recombination of the best <= ``top_k`` samples;
-    sigma0 = max(sigma_min, mean per-coordinate std of those samples) * sigma_mult.
+
+def _cma_told(top: FloatArray, sigma0: float) -> tuple[FloatArray, float]:
+    """Mean and step size of a CMA-ES started at the mean m0 of ``top`` (k samples, best
+    first) with step ``sigma0`` after one generation made of ``top``: the authors' warm start
+    (they tell pycma 3.0.3 the leaf's best samples). Written out (Hansen's CMA-ES tutorial, as
+    pycma 3.0.3 computes it with C = I):
+
+    * recombination: mu = k // 2, w_i = ln((k+1)/2) - ln i normalised, m1 = sum_i w_i x_i;
+    * cumulative step-size adaptation from p_sigma = 0: mu_eff = 1 / sum w_i^2,
+      c_s = (mu_eff + 2) / (D + mu_eff + 3), d_s = 1 + 2 max(0, sqrt((mu_eff-1)/(D+1)) - 1) + c_s,
+      p = sqrt(c_s (2 - c_s) mu_eff) (m1 - m0) / sigma0,
+      sigma1 = sigma0 exp(clip((c_s / d_s) (|p| / chi_D - 1), -1, 1)),
+      chi_D = sqrt(D) (1 - 1/(4D) + 1/(21 D^2)).
+
+    Matches pycma 3.0.3 to about 1e-7 in sigma1 from D = 5 on (0.98550 for 20 samples in 432
+    dimensions). pycma >= 4 adapts the step by two-point adaptation there instead, so the
+    formula is kept here rather than calling the installed pycma.
+    """
+    k, dim = top.shape
+    mu = k // 2
+    w = np.log((k + 1) / 2.0) - np.log(np.arange(1, mu + 1))
+    w /= w.sum()
+    m1 = w @ top[:mu]
+    m0 = top.mean(axis=0)
+    mueff = 1.0 / float(w @ w)
+    cs = (mueff + 2.0) / (dim + mueff + 3.0)
+    ds = 1.0 + 2.0 * max(0.0, np.sqrt((mueff - 1.0) / (dim + 1.0)) - 1.0) + cs
+    p = np.sqrt(cs * (2.0 - cs) * mueff) * (m1 - m0) / sigma0
+    chi = np.sqrt(dim) * (1.0 - 1.0 / (4.0 * dim) + 1.0 / (21.0 * dim * dim))
+    step = (cs / ds) * (float(np.linalg.norm(p)) / chi - 1.0)
+    return m1, float(sigma0 * np.exp(min(1.0, max(-1.0, step))))
+
+
+def warm_start(X: FloatArray, utility: FloatArray, top_k: int, sigma_mult: float,
+               sigma_min: float, fallback_sigma: float,
+               rule: str = "recombine") -> tuple[FloatArray, float]:
+    """Mean and step size from the leaf's best samples (docs/algorithm.md §6).
+
+    sigma0 = max(sigma_min, mean per-coordinate std of the best <= ``top_k`` samples) *
+    sigma_mult, as the authors. ``rule="recombine"``: mean = the log-weighted recombination
+    of all of them, step sigma0. ``rule="cma"`` (the authors' code): a CMA-ES started at their
+    mean with sigma0 and population k is told them as one generation (:func:`_cma_told`): the
+    mean is the weighted mean of the best k // 2 and the step size sigma0 after one step-size
+    adaptation (0.9855 sigma0 for 20 samples in 432 dimensions). The first covariance update
+    (weight ~1e-4 there) is left out: candidates are N(mean, step^2 I).
     """
     order = np.argsort(-utility, kind="stable")[: max(1, top_k)]
     top = X[order]
     k = top.shape[0]
-    w = np.log(k + 0.5) - np.log(np.arange(1, k + 1))
-    w /= w.sum()
-    mean = w @ top
     spread = float(mean_std(top)[1].mean()) if k >= 2 else 0.0  # no overflow near 1e308
     if spread <= 0:
         spread = fallback_sigma
-    return mean, max(sigma_min, spread) * sigma_mult
+    sigma0 = max(sigma_min, spread) * sigma_mult
+    if rule == "cma" and k >= 2:
+        return _cma_told(top, sigma0)
+    if rule not in WARM_STARTS:
+        raise ValueError(f"warm_start: expected one of {', '.join(map(repr, WARM_STARTS))}, got {rule!r}")
+    w = np.log(k + 0.5) - np.log(np.arange(1, k + 1))
+    w /= w.sum()
+    return w @ top, sigma0
 
 
 @dataclass
@@ -216,12 +262,14 @@ class CMAESSampler:
         first_from_prior: Start the first persistent run at the space's x0 with its sigma0
             (where a plain CMA-ES starts) instead of from the leaf's best samples.
         first_wide: Give the first run at least the prior's step size.
+        warm_start: The warm-start rule, ``"recombine"`` or ``"cma"`` (:func:`warm_start`).
     """
 
     def __init__(self, space: Space, rng: np.random.Generator, popsize: int | None = None,
                  top_k: int = 20, sigma_mult: float = 1.0, sigma_min: float = 0.0,
                  persist: bool = True, max_streams: int = 8, region_tries: int = 8,
-                 first_from_prior: bool = False, first_wide: bool = False) -> None:
+                 first_from_prior: bool = False, first_wide: bool = False,
+                 warm_start: str = "recombine") -> None:
         self.space = space
         self.rng = rng
         self.popsize = popsize
@@ -233,6 +281,10 @@ class CMAESSampler:
         self.region_tries = region_tries
         self.first_from_prior = first_from_prior
         self.first_wide = first_wide
+        if warm_start not in WARM_STARTS:
+            raise ValueError(f"warm_start: expected one of {', '.join(map(repr, WARM_STARTS))}, "
+                             f"got {warm_start!r}")
+        self.warm_start = warm_start
         self.streams: dict[int, _Stream] = {}
         self._leaf_stream: dict[tuple[int, ...], int] = {}
         self._next_id = 0
@@ -260,7 +312,7 @@ class CMAESSampler:
                     self._leaf_stream[ctx.key] = sid
         if sid is None:
             mean, sigma = warm_start(ctx.X, ctx.utility, self.top_k, self.sigma_mult,
-                                     self.sigma_min, self.space.sigma0)
+                                     self.sigma_min, self.space.sigma0, self.warm_start)
             X = _in_region(ctx.region, self.space, n,
                            lambda m, k: mean + k * sigma * self.rng.standard_normal((m, self.space.dim)),
                            self.region_tries)
@@ -281,7 +333,7 @@ class CMAESSampler:
         if self.streams and not ctx.holds_best:
             return None
         mean, sigma = warm_start(ctx.X, ctx.utility, self.top_k, self.sigma_mult,
-                                 self.sigma_min, self.space.sigma0)
+                                 self.sigma_min, self.space.sigma0, self.warm_start)
         if self._next_id == 0:
             if self.first_from_prior:
                 # Start where a plain CMA-ES would: the prior mean and step size.
