@@ -138,7 +138,8 @@ def test_split_above_twenty_samples_with_the_authors_leaf_size():
     for n, splits in ((20, False), (21, True)):
         Z = np.vstack([rng.normal(-3, 0.3, (n // 2, 2)), rng.normal(3, 0.3, (n - n // 2, 2))])
         u = Z[:, 0].copy()
-        tree = PartitionTree(Z, u, leaf_size=AUTHORS_CODE["leaf_size"], config=SplitConfig(), entropy=0, epoch=0)
+        tree = PartitionTree(Z, u, leaf_size=AUTHORS_CODE["leaf_size"], config=SplitConfig(),
+                             entropy=0, epoch=0)
         assert (tree.expand(tree.root) is not None) == splits
         lap3_tree = PartitionTree(Z, u, leaf_size=20, config=SplitConfig(), entropy=0, epoch=0)
         assert lap3_tree.expand(lap3_tree.root) is not None  # lap3 splits at 20 already
@@ -184,7 +185,8 @@ def test_svm_on_every_sample_equals_sklearn_fitted_on_all_rows():
 def test_config_passes_the_split_options_on():
     space = Space.box(np.zeros(2), np.ones(2))
     opt = make_optimizer("lap3", space, seed=0, kmeans_restarts=10, svm_max_samples=None, standardize=False)
-    assert (opt._split.kmeans_restarts, opt._split.svm_max_samples, opt._split.standardize) == (10, None, False)
+    split = opt._split
+    assert (split.kmeans_restarts, split.svm_max_samples, split.standardize) == (10, None, False)
     with pytest.raises(ValueError, match="kmeans_restarts"):
         LaP3Config(kmeans_restarts=0)
     with pytest.raises(ValueError, match="svm_max_samples"):
@@ -207,7 +209,8 @@ def test_paper_preset_selects_all_six(task):
 
 
 def test_paper_preset_plans_one_candidate_per_selection():
-    ep = run_episode("SelectObj", "lap3", preset="paper", budget=60, seed=0, task_options={"latent": "positions"})
+    ep = run_episode("SelectObj", "lap3", preset="paper", budget=60, seed=0,
+                     task_options={"latent": "positions"})
     assert ep.planner_options["batch_size"] == 1
     ep20 = run_episode("SelectObj", "lap3", preset="paper", budget=60, seed=0, batch_size=20,
                        task_options={"latent": "positions"})
