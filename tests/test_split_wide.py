@@ -92,3 +92,19 @@ def test_narrow_latents_keep_float64_and_all_columns():
     Z = rng.standard_normal((120, 5))
     res = split_node(Z, Z[:, 0], np.random.default_rng(0), SplitConfig())
     assert res is not None and res.cols is None and res.svm.sv.dtype == np.float64
+
+
+def test_wide_raw_split_clusters_in_float32_and_keeps_a_float64_svm():
+    """standardize=False on a wide latent on pixel scale (the authors' split): the two blobs are
+    found as scikit-learn's KMeans finds them, and the boundary stays in float64."""
+    rng = np.random.default_rng(4)
+    k = WIDE_LATENT + 10
+    Z = np.vstack([rng.normal(100, 15, (80, k)), rng.normal(130, 15, (80, k))])
+    u = rng.standard_normal(160)
+    cfg = SplitConfig(standardize=False, kmeans_restarts=10, svm_max_samples=None)
+    res = split_node(Z, u, np.random.default_rng(4), cfg)
+    assert res is not None and res.cols is None and res.svm.sv.dtype == np.float64
+    km = KMeans(2, n_init=10, random_state=0).fit(np.hstack([Z, u[:, None]]))
+    agree = np.mean(res.labels == km.labels_)
+    assert max(agree, 1 - agree) == 1.0
+    assert np.array_equal(res.predict(Z), res.labels)

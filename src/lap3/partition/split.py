@@ -34,7 +34,8 @@ IntArray = NDArray[np.intp]
 Floats = NDArray[np.floating[Any]]  # float64, or float32 for wide latents
 
 WIDE_LATENT = 256
-"""Latents with at least this many columns are standardised and split in float32."""
+"""Latents with at least this many columns are standardised and split in float32 (raw
+clustering: 2-means in float32, the SVM in float64)."""
 
 
 @dataclass(frozen=True)
@@ -264,7 +265,13 @@ def split_node(Z: FloatArray, utility: FloatArray, rng: np.random.Generator,
     else:
         mean, scale = np.zeros(k), np.ones(k)
         Zs = Z
-        P = np.hstack([Z, utility[:, None]]) if config.use_value else Z
+        # Raw clustering (the authors'): wide latents are clustered in float32 (the SVM stays in
+        # float64 on the raw values); 2-means is memory-bound and restarted 10 times there.
+        dt = np.float32 if k >= WIDE_LATENT else np.float64
+        P = np.empty((n, k + 1 if config.use_value else k), dt)
+        P[:, :k] = Z
+        if config.use_value:
+            P[:, k] = utility
     clusters = two_means(P, rng, config.kmeans_restarts)
     if clusters is None or np.bincount(clusters, minlength=2).min() < 2:
         return None
