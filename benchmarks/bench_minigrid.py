@@ -31,6 +31,8 @@ PAPER = {label: tuple(m for m, _ in PAPER_RETURNS[row]) for label, row in (
 """The paper's mean returns per label (appendix tables 13, 17, 19)."""
 METHODS = ("lap3", "cem", "cmaes", "random")
 """Labels: a registered method with its MiniGrid preset (:mod:`lap3.optimizers.presets`).
+``lap3`` is the paper preset: the authors' code, one candidate per selection (``-batch20``: 20
+per ask; ``-code0``: none of the authors' code-level choices, lap3's earlier paper preset).
 LaP3 suffixes: ``-mean``, ``-nolatent``, ``-phih`` (tables 13, 17, 19), ``-frames`` (partition on the
 raw frames instead of the CNN), ``-norm`` (values normalised by their range, Cp 0.5), ``-cp<c>``
 (Cp); ``-s<sigma>`` sets CEM/CMA-ES's sigma, ``-b<beta>`` iCEM's noise colour; ``-ar`` (any
@@ -43,17 +45,25 @@ BATCH = 20  # candidates per ask: rollouts are simulated in batches
 AR_RHO = 0.9
 
 
-def method_options(label: str) -> tuple[str, dict[str, Any], str, float]:
-    """(registered method, options, latent of the objective, action correlation) of a label."""
-    from lap3.optimizers.presets import preset
+def method_options(label: str) -> tuple[str, dict[str, Any], str, float, int]:
+    """(registered method, options, latent of the objective, action correlation, candidates per
+    ask) of a label."""
+    from lap3.optimizers.presets import CODE_CHOICES_OFF, preset
     from lap3.tasks.minigrid import ABLATIONS
 
     base, *mods = label.split("-")
-    opts = preset("paper", base, "minigrid").method
+    p = preset("paper", base, "minigrid")
+    opts = p.method
+    batch = int(p.planner.get("batch_size", BATCH))
     latent = "cnn" if base == "lap3" else "none"
     rho = 0.0
     for m in mods:
-        if m == "ar":
+        if base == "lap3" and m == "batch20":
+            batch = BATCH
+        elif base == "lap3" and m == "code0":  # lap3's earlier paper preset: no code-level choice
+            opts.update(CODE_CHOICES_OFF)
+            batch = BATCH
+        elif m == "ar":
             rho = AR_RHO
         elif base == "lap3" and m == "norm":
             opts.update(normalize=True, cp=0.5)
@@ -74,13 +84,13 @@ def method_options(label: str) -> tuple[str, dict[str, Any], str, float]:
             opts["noise_beta"] = float(m[1:])
         else:
             raise ValueError(f"label {label!r}: unknown modifier {m!r}")
-    return base, opts, latent, rho
+    return base, opts, latent, rho, batch
 
 
 def one(task: str, label: str, seed: int, budget: int = BUDGET) -> dict[str, Any]:
     """One trial: :func:`lap3.planning.episode.run_episode` with the label's options."""
-    method, opts, latent, rho = method_options(label)
-    return episode_row(task, label, seed, budget, method, opts, latent, rho, BATCH)
+    method, opts, latent, rho, batch = method_options(label)
+    return episode_row(task, label, seed, budget, method, opts, latent, rho, batch)
 
 def table(rows: list[dict[str, Any]], methods: list[str], tasks: list[str], budget: int = BUDGET) -> None:
     print(f"\nmean return ± s.e. / success % over environment seeds; budget {budget}; "
@@ -112,7 +122,8 @@ def main() -> None:
     ap.add_argument("--seed-offset", type=int, default=0,
                     help="first environment seed (tuning runs use seeds apart from the table's)")
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--out", default="benchmarks/results/minigrid.jsonl")
+    ap.add_argument("--out", default="benchmarks/results/minigrid_authors.jsonl",
+                    help="records (minigrid.jsonl: lap3's earlier paper preset, before the authors' code)")
     ap.add_argument("--budget", type=int, default=BUDGET, help="rollouts per trial (use its own --out)")
     ap.add_argument("--speed", action="store_true", help="time DoorKey-6x6 rollouts instead")
     ap.add_argument("--table", action="store_true", help="print the table of the stored trials only")

@@ -39,7 +39,8 @@ METHODS = ("lap3", "lap3-paper", "cem", "cmaes", "random", "random-s8", "lamcts"
 ``-notree``, ``-noucb`` are LaP3's ablations of table 7, ``-cp<c>`` sets Cp (table 11),
 ``-L<n>`` caps the tree at n leaves and ``-dil`` splits the most diluted leaf first (appendix
 B.5; with ``-L<n>``); ``-nogrow``, ``-recomb``, ``-stdsplit``, ``-ge20``, ``-batch20`` and
-``-cnnbg`` revert one of the authors' code choices in ``lap3-paper`` (:data:`CODE_ABLATIONS`);
+``-cnnbg`` revert one of the authors' code choices in ``lap3-paper`` (:data:`CODE_ABLATIONS`),
+``-code0`` all of them (lap3's earlier paper preset);
 ``-strict`` counts a goal only with no wall between agent and goal (any method). ``random`` is
 the authors' random shooting (actions from N(0, 1)), ``random-s8`` the same from N(0, 8^2)."""
 AR_RHO = 0.9
@@ -64,7 +65,7 @@ SPEED_PAIRS = 7  # seeds of the alternating LaP3/CMA-ES pairs timed by --speed
 def method_options(label: str, task: str) -> tuple[str, dict[str, Any], str, float, int, dict[str, Any]]:
     """(registered method, options, latent of the objective, action correlation, candidates per
     ask, other task options) of a label."""
-    from lap3.optimizers.presets import preset
+    from lap3.optimizers.presets import CODE_CHOICES_OFF, preset
 
     parts = label.split("-")
     base, mods = parts[0], parts[1:]
@@ -85,6 +86,9 @@ def method_options(label: str, task: str) -> tuple[str, dict[str, Any], str, flo
                 batch = BATCH
             elif m == "cnnbg":
                 latent = "cnn"
+            elif m == "code0":  # lap3's earlier paper preset: none of the authors' code choices
+                opts.update(CODE_CHOICES_OFF)
+                batch, latent = BATCH, "cnn"
             elif m.startswith("cp") and m[2:].replace(".", "").isdigit():
                 opts["cp"] = float(m[2:])
             elif m.startswith("L") and m[1:].isdigit():

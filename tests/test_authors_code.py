@@ -230,3 +230,12 @@ def test_paper_random_shooting_draws_actions_from_unit_normals():
     assert xb.min() >= 0 and xb.max() <= 1 and xb.std() == pytest.approx(np.sqrt(1 / 12), rel=0.05)
     with pytest.raises(ValueError, match="sigma"):
         make_optimizer("random", space, sigma=-1.0)
+
+
+def test_code_choices_off_are_lap3s_defaults():
+    from lap3.optimizers.presets import CODE_CHOICES_OFF
+
+    assert set(CODE_CHOICES_OFF) == set(AUTHORS_CODE)
+    default = LaP3Config()
+    for key, value in CODE_CHOICES_OFF.items():
+        assert getattr(default, key) == value != AUTHORS_CODE[key]

@@ -54,6 +54,11 @@ the raw latent and value with 10 restarts; the SVM on every sample. On the plann
 they also ask one candidate per selection (:data:`PAPER_PLANNER`) and, on navigation,
 partition on CNN(|frames - batch mean|) (the ``"cnn-authors"`` latent)."""
 
+CODE_CHOICES_OFF: dict[str, Any] = dict(
+    leaf_size=20, warm_start="recombine", grow_leaves=False, standardize=True, kmeans_restarts=2,
+    svm_max_samples=500)
+""":data:`AUTHORS_CODE` reverted to lap3's own behaviour (the LaP3Config defaults)."""
+
 PAPER_LAP3: dict[str, Any] = {**PAPER_TEXT_LAP3, **AUTHORS_CODE}
 """LaP3 as the authors ran it (planning families add ``latent="features"``)."""
 
