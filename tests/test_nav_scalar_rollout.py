@@ -81,13 +81,13 @@ def test_scalar_matches_vectorised_random(task: str, seed: int, strict: bool) ->
 
 
 def test_scalar_single_rows_match_vectorised_batch() -> None:
-    """B = 1 rollouts reproduce the rows of a B = 20 vectorised one (the default dispatch)."""
+    """B = 1 rollouts reproduce the rows of a vectorised batch larger than the threshold."""
     sim = NavSim(make_layout("MazeS3", 2))
     rng = np.random.default_rng(3)
-    acts = rng.normal(0.0, 2.0, (20, 150, 2))
-    assert 1 <= sim_mod.SCALAR_MAX_BATCH < 20
+    acts = rng.normal(0.0, 2.0, (40, 150, 2))
+    assert 1 <= sim_mod.SCALAR_MAX_BATCH < 40
     batch = sim.rollout(sim.initial_state(), acts)
-    for i in range(20):
+    for i in range(40):
         one = sim.rollout(sim.initial_state(), acts[i : i + 1])
         for f in FIELDS[:-1]:
             assert getattr(one, f)[0].tobytes() == getattr(batch, f)[i].tobytes(), (i, f)
@@ -247,7 +247,7 @@ def test_scalar_select_obj_timeout_success_and_ended_state() -> None:
 
 
 def test_dispatch_threshold() -> None:
-    """Small batches take the scalar path, large ones (B = 20) the vectorised one."""
+    """Batches up to the threshold take the scalar path, larger ones the vectorised one."""
     sim = NavSim(make_layout("MazeS3", 0))
     calls: list[int] = []
     orig = NavSim._rollout_scalar
@@ -256,7 +256,7 @@ def test_dispatch_threshold() -> None:
         calls.append(1)
         return orig(self, *args, **kw)  # type: ignore[arg-type]
 
-    acts = np.zeros((20, 3, 2))
+    acts = np.zeros((2 * sim_mod.SCALAR_MAX_BATCH, 3, 2))
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(NavSim, "_rollout_scalar", spy)
         sim.rollout(sim.initial_state(), acts[:1])

@@ -41,8 +41,9 @@ IntArray = NDArray[np.int64]
 # Rollouts of at most this many sequences step each one in Python floats (:meth:`NavSim._rollout_scalar`),
 # bit-identical to the vectorised loop but free of NumPy's per-call overhead, which dominates at small B.
 # Measured (MazeS3, H = 200, one core): 0.5-1 ms per sequence, against 15-30 ms per vectorised call for
-# any B up to about 30; the threshold leaves B = 20 (a planner's usual batch) on the vectorised path.
-SCALAR_MAX_BATCH = 16
+# any B up to about 30. At B = 20 (the planners' usual batch) the scalar loop was 1.2-4.5x faster
+# (39 vs 65 ms MazeS3, 14 vs 62 ms FourRooms), so batches up to 32 take it.
+SCALAR_MAX_BATCH = 32
 
 
 @dataclass(frozen=True, eq=False)
