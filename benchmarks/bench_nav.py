@@ -48,10 +48,9 @@ ABLATIONS: dict[str, dict[str, Any]] = {
     "mean": {"node_value": "mean"}, "nolatent": {"latent": "x"}, "notree": {"descend": False},
     "noucb": {"cp": 0.0},
 }
-CODE_ABLATIONS: dict[str, dict[str, Any]] = {
-    "nogrow": {"grow_leaves": False}, "recomb": {"warm_start": "recombine"},
-    "stdsplit": {"standardize": True, "kmeans_restarts": 2, "svm_max_samples": 500},
-    "ge20": {"leaf_size": 20},
+CODE_ABLATIONS: dict[str, tuple[str, ...]] = {
+    "nogrow": ("grow_leaves",), "recomb": ("warm_start",),
+    "stdsplit": ("standardize", "kmeans_restarts", "svm_max_samples"), "ge20": ("leaf_size",),
 }
 """The paper preset with one of the authors' code-level choices reverted to lap3's (issue 12's
 ablation rows; ``-batch20`` and ``-cnnbg`` revert the other two: 20 candidates per selection,
@@ -80,8 +79,8 @@ def method_options(label: str, task: str) -> tuple[str, dict[str, Any], str, flo
         for m in mods:  # table 7's ablations, table 11's Cp, the authors' code choices
             if m in ABLATIONS:
                 opts.update(ABLATIONS[m])
-            elif m in CODE_ABLATIONS:
-                opts.update(CODE_ABLATIONS[m])
+            elif m in CODE_ABLATIONS:  # back to lap3's own value of those options
+                opts.update({k: CODE_CHOICES_OFF[k] for k in CODE_ABLATIONS[m]})
             elif m == "batch20":
                 batch = BATCH
             elif m == "cnnbg":

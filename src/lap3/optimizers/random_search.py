@@ -8,7 +8,7 @@ import numpy as np
 
 from lap3._checks import check_config_fields
 from lap3.base import IntArray, Optimizer
-from lap3.space import FloatArray
+from lap3.space import FloatArray, Space
 
 
 @dataclass(frozen=True)
@@ -39,13 +39,12 @@ class RandomSearch(Optimizer):
     config: RandomSearchConfig
 
     def _setup(self) -> None:
-        pass
+        sp, sigma = self.space, self.config.sigma
+        unbounded = sp.lower is None or sp.upper is None
+        self._draw_space = Space.gaussian(sp.x0, sigma) if sigma is not None and unbounded else sp
 
     def _ask(self, n: int, tickets: IntArray) -> FloatArray:
-        sp = self.space
-        if self.config.sigma is not None and (sp.lower is None or sp.upper is None):
-            return sp.x0 + self.config.sigma * self.rng.standard_normal((n, self.dim))
-        return sp.sample_uniform(self.rng, n)
+        return self._draw_space.sample_uniform(self.rng, n)
 
     def _tell(self, X: FloatArray, values: FloatArray, features: FloatArray | None,
               tickets: IntArray, indices: IntArray) -> None:

@@ -147,8 +147,8 @@ def run_episode(task: str | Any, method: str = "lap3", *, preset: str | None = "
             raise ValueError(f"options: horizon {h!r} differs from the task's plan horizon {task.horizon}")
         # Candidates per ask: the caller's, else the preset's (the paper's LaP3 asks one per
         # selection, as the authors), else PLAN_BATCH.
-        bs = batch_size or planner_opts.pop("batch_size", None) or PLAN_BATCH
-        planner_opts.pop("batch_size", None)
+        preset_batch = planner_opts.pop("batch_size", None)
+        bs = batch_size or preset_batch or PLAN_BATCH
         planner = Planner(klass.name, horizon=int(task.horizon), action_dim=int(task.action_dim),
                           evaluate=task.evaluate, budget=budget or PLAN_BUDGET,
                           sigma0=float(task.space.sigma0), seed=seed,
