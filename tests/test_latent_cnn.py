@@ -120,12 +120,18 @@ def test_cached_features_equal_full_recomputation(rollouts: dict[str, np.ndarray
     assert not np.array_equal(lc.CNNFeaturizer.from_layout(lay, seed=4).encode(frames[:2]), full[:2])
 
 
-@pytest.mark.parametrize("dense_below", [0.0, 1e12])
-def test_sparse_and_dense_pooling_give_the_same_bits(rollouts: dict[str, np.ndarray], dense_below: float,
+@pytest.mark.parametrize(("kernel", "dense_below"), [("numpy", 0.0), ("numpy", 1e12), ("numpy", 64.0),
+                                                    ("numba", 0.0)])
+def test_sparse_and_dense_pooling_give_the_same_bits(rollouts: dict[str, np.ndarray], kernel: str,
+                                                     dense_below: float,
                                                      monkeypatch: pytest.MonkeyPatch) -> None:
+    """The compiled layer (the default), and the NumPy one pooling every layer sparsely, densely or
+    as DENSE_BELOW picks: the same bits."""
     lay = maze_like_layout()
+    assert lc.SPARSE_KERNEL == "numba"
     default = lc.CNNFeaturizer.from_layout(lay, seed=3).encode(rollouts["frames"])
-    monkeypatch.setattr(lc, "DENSE_BELOW", dense_below)  # every layer sparse, or every layer dense
+    monkeypatch.setattr(lc, "SPARSE_KERNEL", kernel)
+    monkeypatch.setattr(lc, "DENSE_BELOW", dense_below)  # NumPy: every layer sparse, or every layer dense
     forced = lc.CNNFeaturizer.from_layout(lay, seed=3)
     assert np.array_equal(forced.encode(rollouts["frames"]), default)
     rendered = forced.encode_rollouts(rollouts["pos"], rollouts["head"], rollouts["alive"])
@@ -217,3 +223,30 @@ def test_nav_authors_latent_wired_through_objective() -> None:
     res = lap3.maximize(obj, obj.space, 60, method="lap3", seed=0, vectorized=True, batch_size=20,
                         n_init=20, leaf_size=8, repartition_every=20, latent=obj.partition_latent)
     assert res.nfev == 60 and np.isfinite(res.fun)
+
+
+def test_compiled_layer_takes_inputs_in_any_sample_order(rollouts: dict[str, np.ndarray],
+                                                         monkeypatch: pytest.MonkeyPatch) -> None:
+    """forward_sparse with the inputs shuffled (within and across samples): the
+    compiled layer gives the NumPy layer's bits, and both the sorted inputs' bits."""
+    lay = maze_like_layout()
+    feat = lc.CNNFeaturizer.from_layout(lay, seed=3)
+    frames = np.ascontiguousarray(rollouts["frames"][:6])
+    dead, (b, t, i, j) = lc._changed_pixels(frames, feat.background)
+    vals = frames[b, t, i, j].astype(np.float32) - feat.background[i, j].astype(np.float32)
+    f, h, w = frames.shape[1:4]
+    pids = feat._tables.ids_of(dead)
+    order = np.argsort(np.random.default_rng(0).permutation(len(b)) % 3 + 10 * (b % 2), kind="stable")
+    order = order[np.argsort(b[order] % 2 == 0, kind="stable")]  # odd samples first, then even
+    assert (np.diff(b[order]) < 0).any()
+    outs = {}
+    for kernel in ("numba", "numpy"):
+        monkeypatch.setattr(lc, "SPARSE_KERNEL", kernel)
+        for name, ix in (("sorted", np.arange(len(b))), ("shuffled", order)):
+            q = np.stack([t[ix], i[ix], j[ix]], axis=1)
+            outs[kernel, name] = feat.cnn.forward_sparse(b[ix], q, vals[ix], pids, feat._tables, len(frames),
+                                                         (f, h, w), {})
+    assert np.array_equal(outs["numba", "sorted"], feat.encode(frames))
+    assert np.array_equal(outs["numba", "sorted"], outs["numpy", "sorted"])
+    assert np.array_equal(outs["numba", "shuffled"], outs["numpy", "shuffled"])
+    np.testing.assert_allclose(outs["numba", "shuffled"], outs["numba", "sorted"], rtol=1e-5, atol=1e-4)

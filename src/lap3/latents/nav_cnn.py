@@ -94,6 +94,10 @@ def _rows_matmul(a: F32, b: F32, block: int = 256) -> F32:
 _TAPS = np.stack(np.unravel_index(np.arange(27), (3, 3, 3)), axis=1)
 """The 27 taps (kt, ki, kj) of a 3x3x3 kernel in lexicographic order, the weights' flattening order."""
 
+SPARSE_KERNEL = "numba"
+"""How :meth:`RandomCNN3D.forward_sparse` runs each layer: ``"numba"``, one compiled loop
+(:mod:`lap3.latents._sparse_cnn_kernel`), or ``"numpy"``, the vectorised reference; the same bits."""
+
 DENSE_BELOW = 64.0
 """A layer max-pools densely, over the box of windows that any changed input voxel reaches in every
 sample, when that box has at most this many (padded) voxels per changed input voxel, and sparsely,
@@ -164,12 +168,20 @@ class RandomCNN3D:
         :meth:`forward` up to rounding. The sparse part: sample ``b`` (n,), voxel ``q`` (n, 3) as
         (frame, row, column), each at most once, channel values ``vals`` (n, Cin). ``work`` holds
         scratch buffers, all zeros between calls (reused: fresh pages would dominate the cost).
+        :data:`SPARSE_KERNEL` picks the compiled layer or the NumPy steps below (the same bits).
         Each layer scatters the inputs' contributions, then max-pools either the windows within
         their reach or, for a small crowded grid (:data:`DENSE_BELOW`), the whole grid: the same
         bits either way.
         """
         vals = np.asarray(vals, np.float32)
         last, shp = vals, tuple(shape)
+        compiled = SPARSE_KERNEL == "numba"
+        if compiled:
+            from lap3.latents._sparse_cnn_kernel import sparse_layer
+
+            if len(b) > 1 and bool((np.diff(b) < 0).any()):  # the loop takes the samples in turn;
+                order = np.argsort(b, kind="stable")  # a sample's inputs keep their order (its sums)
+                b, q, vals = b[order], q[order], vals[order]
         for layer, w in enumerate(self.weights):
             cout, cin = w.shape[:2]
             grid = tuple(v + 2 for v in shp)  # padded by one voxel; tables hold -inf there
@@ -178,6 +190,14 @@ class RandomCNN3D:
             if len(work.get(layer, ())) < need:
                 work[layer] = np.zeros(need, np.float32)
             flat = work[layer][:need]
+            if compiled:  # the same bits as the NumPy steps below (lap3.latents._sparse_cnn_kernel)
+                contrib = _rows_matmul(vals, w.transpose(1, 2, 3, 4, 0).reshape(cin, 27 * cout))
+                b, q, vals, last = sparse_layer(flat, b.astype(np.int64, copy=False),
+                                                q.astype(np.int64, copy=False), contrib,
+                                                pids.astype(np.int64, copy=False), tables.pre[layer],
+                                                tables.post[layer], n_samples, np.array(shp, np.int64), cout)
+                shp = osh
+                continue
             off = _flat(_TAPS, grid)  # each tap's offset on the padded grid
             # Input q feeds output q + 1 - tap: padded coordinate q + 2 - tap, flat dst0 - off[tap].
             dst0 = b * gsize + _flat(q + 2, grid)
