@@ -76,3 +76,26 @@ def test_frame_encoder_equals_full_grid_along_random_rollouts(name):
             np.testing.assert_array_equal(enc.frame(), e.full_grid())
             if term or trunc:
                 break
+
+
+def test_affine_pass_is_per_sample_and_caches_nothing_wrong():
+    """The reference path (pattern features + changed cells times the cached linear responses): a
+    sample's features do not depend on its batch, nor on what the caches held before; and they
+    follow the dense pass on frames the caches have never seen."""
+    rng = np.random.default_rng(7)
+    ref = rng.integers(0, 6, size=(6, 6, 3)).astype(np.uint8)
+    frames = np.broadcast_to(ref, (9, 8, 6, 6, 3)).copy()
+    for i in range(9):  # a few changed cells per sample, some early ends
+        for _ in range(5):
+            frames[i, rng.integers(8), rng.integers(6), rng.integers(6)] = rng.integers(0, 11, size=3)
+        if i % 3 == 0:
+            frames[i, rng.integers(1, 8):] = 0
+    cnn = GridCNN(seed=1)
+    batch = cnn.encode(frames, ref)
+    fresh = GridCNN(seed=1)
+    one = np.concatenate([fresh.encode(frames[i : i + 1], ref) for i in reversed(range(9))])[::-1]
+    assert np.array_equal(one, batch)
+    np.testing.assert_allclose(batch, cnn.encode(frames), rtol=1e-5, atol=1e-6)
+    other = frames.copy()
+    other[:, :, 0, 0] = (2, 1, 0)  # cells and patterns no cache has seen
+    np.testing.assert_allclose(cnn.encode(other, ref), cnn.encode(other), rtol=1e-5, atol=1e-6)

@@ -18,11 +18,13 @@ before or after it is the same; the features are computed once per sample, when 
 and LaP3 partitions on them directly (``latent="features"``).
 
 Speed: a frame differs from the episode's first frame in a few cells (the agent, a door, a key),
-and a frame after an early end is all zeros. Given that ``reference`` frame, the first (full
-resolution) layer is computed as the layer's output for the reference volume with the dead frames
-zeroed (once per pattern of dead frames) plus the changed cells scattered through the linear
-convolution; only the pooled, smaller layers run densely. Equal to the dense pass up to rounding
-(tested), about 4x faster on the 25 x 25 MultiRoom grids.
+and a frame after an early end is all zeros. Given that ``reference`` frame, and since the network
+is affine, a sample's features are those of the reference volume with its dead frames zeroed (one
+dense pass per pattern of dead frames, cached) plus, for each changed cell, its change times the
+network's linear response to that cell (one dense pass of the bias-free network per channel of each
+cell position, computed when first needed and cached). Equal to the dense pass up to rounding
+(tested); one sample costs well under a millisecond, where a dense pass of a 6 x 6 grid's 18 frames
+costs several (LaP3 with one candidate per selection encodes one sample at a time).
 """
 
 from __future__ import annotations
@@ -84,6 +86,9 @@ class GridCNN:
             raise ValueError(f"scale: expected 3 positive divisors, got {scale!r}")
         self.min_size = int(min_size)
         self.chunk = int(chunk)
+        self._linear = RandomCNN3D(seed, channels=(3, 6, 6, 6), bias=False)  # same weights, no biases
+        self._patterns: dict[tuple[bytes, bytes, tuple[int, ...]], F32] = {}
+        self._columns: dict[tuple[int, int, int], tuple[F32, NDArray[np.bool_]]] = {}
 
     def output_shape(self, n_frames: int, width: int, height: int) -> tuple[int, int, int, int]:
         """(C, F, W, H) of the features of (n_frames, width, height) frames."""
@@ -110,48 +115,68 @@ class GridCNN:
             raise ValueError(f"frames: expected (B, F, W, H, 3), got shape {frames.shape}")
         if reference is not None and np.shape(reference) != frames.shape[2:]:
             raise ValueError(f"reference: expected shape {frames.shape[2:]}, got {np.shape(reference)}")
+        if reference is not None:
+            return self._encode_affine(frames, np.asarray(reference))
         b, f, w, h, _ = frames.shape
         out = np.empty((b, self.n_features(f, w, h)), np.float32)
         for s in range(0, b, self.chunk):
-            fr = frames[s : s + self.chunk]
-            if reference is None:
-                y = self._pool(self.cnn.conv(0, fr.astype(np.float32) / self.scale))
-            else:
-                y = self._pool(self._first_layer_sparse(fr, np.asarray(reference)))
-            for layer in range(1, len(self.cnn.weights)):
-                y = self._pool(self.cnn.conv(layer, y))
-            out[s : s + len(y)] = y.transpose(0, 4, 1, 2, 3).reshape(len(y), -1)
+            out[s : s + self.chunk] = self._dense(self.cnn, frames[s : s + self.chunk].astype(np.float32)
+                                                  / self.scale)
         return out
+
+    def _dense(self, net: RandomCNN3D, x: F32) -> F32:
+        """The network ``net`` on scaled volumes x (B, F, W, H, 3): features (B, k)."""
+        y = x
+        for layer in range(len(net.weights)):
+            y = self._pool(net.conv(layer, y))
+        return np.ascontiguousarray(y.transpose(0, 4, 1, 2, 3)).reshape(len(y), -1)
 
     def _pool(self, y: F32) -> F32:
         for ax in (1, 2, 3):
             y = avg_pool_axis(y, ax, self.min_size)
         return y
 
-    def _first_layer_sparse(self, frames: NDArray[np.uint8], ref: NDArray[np.uint8]) -> F32:
-        """First convolution of ``frames`` as conv(reference volume of the dead-frame pattern) plus
-        the changed cells scattered through the convolution's taps (see the module)."""
-        b, f, w, h, c = frames.shape
-        live: NDArray[np.bool_] = np.asarray(frames.reshape(b, f, -1).any(axis=2))
-        pats, pid = np.unique(live, axis=0, return_inverse=True)
+    def _encode_affine(self, frames: NDArray[np.uint8], ref: NDArray[np.uint8]) -> F32:
+        """Features of frames as (reference volume of the dead-frame pattern) + sum over changed
+        cells of (change) @ (the linear response to the cell) (see the module)."""
+        b, f, w, h, _ = frames.shape
+        live = np.asarray(frames.reshape(b, f, -1).any(axis=2))
         r = ref.astype(np.float32) / self.scale
-        vols = np.where(pats[:, :, None, None, None], r, np.float32(0.0)).astype(np.float32)
-        y = self.cnn.conv(0, vols)[pid.reshape(-1)]  # (B, F, W, H, 6), a copy per sample
+        out = np.stack([self._pattern(ref, r, row) for row in live]) if b else \
+            np.empty((0, self.n_features(f, w, h)), np.float32)
         changed = np.asarray(frames != ref).any(axis=-1) & live[:, :, None, None]
         bi, ti, xi, yi = np.nonzero(changed)
-        if len(bi) == 0:
-            return y
-        d = frames[bi, ti, xi, yi].astype(np.float32) / self.scale - r[xi, yi]  # (n, 3)
-        wt = self.cnn.weights[0]  # (6, 3, 3, 3, 3): out[p] += w[:, :, k] @ x[p + k - 1]
-        flat = y.reshape(-1, y.shape[-1])
-        for kt in range(3):
-            for kx in range(3):
-                for ky in range(3):
-                    pt, px, py = ti - kt + 1, xi - kx + 1, yi - ky + 1
-                    ok = (pt >= 0) & (pt < f) & (px >= 0) & (px < w) & (py >= 0) & (py < h)
-                    idx = ((bi[ok] * f + pt[ok]) * w + px[ok]) * h + py[ok]
-                    np.add.at(flat, idx, d[ok] @ wt[:, :, kt, kx, ky].T)
-        return y
+        if len(bi):
+            d = frames[bi, ti, xi, yi].astype(np.float32) / self.scale - r[xi, yi]  # (n, 3)
+            cols = self._response((f, w, h), (ti * w + xi) * h + yi)  # (n, 3, k)
+            # Elementwise, in channel order: a sample's sum does not depend on its batch.
+            part = d[:, 0, None] * cols[:, 0] + d[:, 1, None] * cols[:, 1] + d[:, 2, None] * cols[:, 2]
+            np.add.at(out, bi, part)
+        return out
+
+    def _pattern(self, ref: NDArray[np.uint8], r: F32, live: NDArray[np.bool_]) -> F32:
+        """Features (k,) of the reference volume with the frames of ``live`` False zeroed (cached)."""
+        key = (ref.tobytes(), live.tobytes(), ref.shape)
+        if key not in self._patterns:
+            vol = np.where(live[:, None, None, None], r, np.float32(0.0)).astype(np.float32)[None]
+            self._patterns[key] = self._dense(self.cnn, vol)[0]
+        return self._patterns[key]  # np.stack copies it
+
+    def _response(self, shape: tuple[int, int, int], cells: NDArray[np.intp]) -> F32:
+        """The bias-free network's features (n, 3, k) of a unit change of each channel at the flat
+        cell positions ``cells`` of an (F, W, H) volume; computed once per position."""
+        f, w, h = shape
+        if shape not in self._columns:
+            k = self.n_features(f, w, h)
+            self._columns[shape] = (np.zeros((f * w * h, 3, k), np.float32), np.zeros(f * w * h, bool))
+        table, done = self._columns[shape]
+        vol = np.zeros((3, f * w * h, 3), np.float32)
+        for pos in np.unique(cells[~done[cells]]):  # one position per pass: the same bits whatever
+            vol[[0, 1, 2], pos, [0, 1, 2]] = 1.0  # the cache held before (resumed runs replay)
+            table[pos] = self._dense(self._linear, vol.reshape(3, f, w, h, 3))
+            vol[[0, 1, 2], pos, [0, 1, 2]] = 0.0
+            done[pos] = True
+        return table[cells]
 
 
 def _symbol_scale() -> tuple[float, float, float]:
