@@ -110,6 +110,33 @@ def one(task: str, label: str, seed: int, budget: int = BUDGET) -> dict[str, Any
     return episode_row(task, label, seed, budget, method, opts, latent, rho, batch, task_opts)
 
 
+def reuse_identical(rows: list[dict[str, Any]], out: Path, methods: list[str], tasks: list[str], seeds: int,
+                    budget: int) -> list[dict[str, Any]]:
+    """Records of labels that run exactly another stored label's trial (e.g. ``lap3-paper-cp2`` on
+    MazeS3, where the paper preset's Cp is 2): copied from it, with ``same_as`` naming it, and
+    appended to ``out``. Trials are deterministic per seed, so rerunning would give the same row."""
+    import json
+
+    def key(label: str, task: str) -> str:
+        return json.dumps(method_options(label, task), sort_keys=True, default=str)
+
+    stored = {(r["task"], r["method"], r["seed"]): r for r in rows if r["budget"] == budget}
+    labels = sorted({r["method"] for r in stored.values()})
+    new = []
+    for t in tasks:
+        for m in methods:
+            twins = [x for x in labels if x != m and key(x, t) == key(m, t)]
+            for s in range(seeds):
+                src = next((stored[t, x, s] for x in twins if (t, x, s) in stored), None)
+                if (t, m, s) not in stored and src is not None:
+                    new.append({**src, "method": m, "same_as": src.get("same_as", src["method"])})
+                    stored[t, m, s] = new[-1]
+    if new:
+        with out.open("a") as fh:
+            fh.writelines(json.dumps(r) + "\n" for r in new)
+    return new
+
+
 def table(rows: list[dict[str, Any]], methods: list[str], tasks: list[str], budget: int = BUDGET) -> None:
     print(f"\nsuccess % ± s.e. (mean return) over environment seeds; budget {budget}; paper = table 5")
     print(f"{'method':15s}" + "".join(f"{t:>30s}" for t in tasks) + f"{'median s/trial':>16s}")
@@ -197,6 +224,8 @@ def main() -> None:
                          "and paper preset)")
     ap.add_argument("--budget", type=int, default=BUDGET, help="rollouts per trial (use its own --out)")
     ap.add_argument("--speed", action="store_true", help="time one trial by part instead")
+    ap.add_argument("--report", action="store_true",
+                    help="print the table of the trials stored so far, running none")
     args = ap.parse_args()
     if args.speed:
         speed()
@@ -204,7 +233,12 @@ def main() -> None:
     tasks, methods = args.tasks.split(","), args.methods.split(",")
     out = Path(args.out)
     rows = load_rows(out)
-    have = {(r["task"], r["method"], r["seed"]) for r in rows}
+    if args.report:
+        table([r for r in rows if r["seed"] < args.seeds and r["budget"] == args.budget], methods, tasks,
+              args.budget)
+        return
+    rows += reuse_identical(rows, out, methods, tasks, args.seeds, args.budget)
+    have = {(r["task"], r["method"], r["seed"]) for r in rows if r["budget"] == args.budget}
     jobs = [(t, m, s) for s in range(args.seeds) for t in tasks for m in methods if (t, m, s) not in have]
     rows += run_missing(one, jobs, out, args.workers, (args.budget,))
     table([r for r in rows if r["seed"] < args.seeds], methods, tasks, args.budget)
