@@ -186,12 +186,14 @@ class RandomCNN3D:
             cout, cin = w.shape[:2]
             grid = tuple(v + 2 for v in shp)  # padded by one voxel; tables hold -inf there
             osh = tuple((v + 1) // 2 for v in shp)
-            gsize, need = int(np.prod(grid)), n_samples * int(np.prod(grid)) * cout
+            # The compiled layer takes one sample at a time: one sample's canvas.
+            gsize = int(np.prod(grid))
+            need = (1 if compiled else n_samples) * gsize * cout
             if len(work.get(layer, ())) < need:
                 work[layer] = np.zeros(need, np.float32)
             flat = work[layer][:need]
+            contrib = _rows_matmul(vals, w.transpose(1, 2, 3, 4, 0).reshape(cin, 27 * cout))
             if compiled:  # the same bits as the NumPy steps below (lap3.latents._sparse_cnn_kernel)
-                contrib = _rows_matmul(vals, w.transpose(1, 2, 3, 4, 0).reshape(cin, 27 * cout))
                 b, q, vals, last = sparse_layer(flat, b.astype(np.int64, copy=False),
                                                 q.astype(np.int64, copy=False), contrib,
                                                 pids.astype(np.int64, copy=False), tables.pre[layer],
@@ -201,7 +203,6 @@ class RandomCNN3D:
             off = _flat(_TAPS, grid)  # each tap's offset on the padded grid
             # Input q feeds output q + 1 - tap: padded coordinate q + 2 - tap, flat dst0 - off[tap].
             dst0 = b * gsize + _flat(q + 2, grid)
-            contrib = _rows_matmul(vals, w.transpose(1, 2, 3, 4, 0).reshape(cin, 27 * cout))
             # np.add.at adds in index order: each voxel sums its inputs' contributions from 0 in their
             # order. With an even channel count, channel pairs go as complex64 (float32 adds).
             h = cout // 2 if cout % 2 == 0 else cout

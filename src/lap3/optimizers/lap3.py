@@ -393,14 +393,14 @@ class LaP3(Optimizer):
                 self.last_path = path
             leaf = path[-1]
             rows = self._tree_rows[leaf.indices]
-            util = tree.utility[leaf.indices]
+            built = util = tree.utility[leaf.indices]
             if leaf.grown_rows:  # samples appended since the build (grow_leaves)
                 rows = np.concatenate([rows, np.asarray(leaf.grown_rows, dtype=np.intp)])
                 util = np.concatenate([util, np.asarray(leaf.grown_utility, dtype=float)])
             ctx = LeafContext(key=leaf.path, epoch=self._epoch, indices=rows,
                               X=self.store.X[rows], utility=util,
                               region=self._region_test(path),
-                              holds_best=bool(tree.utility[leaf.indices].max() >= self._tree_best))
+                              holds_best=bool(built.max() >= self._tree_best))
             Xs, tokens = self.sampler.propose(ctx, count)  # step 4
             for tok in tokens:
                 self._ticket_info[int(tickets[j])] = (self._epoch, path, tok)
