@@ -2,6 +2,8 @@
 
     python benchmarks/bench_nav.py --seeds 64 --workers 2           # success table
     python benchmarks/bench_nav.py --speed                          # one MazeS3 trial, timed
+    python benchmarks/bench_nav.py --report --seeds 32 --methods lap3-paper,lap3-paper-code0 \
+        --against lap3-paper                                        # stored rows, paired deltas
 
 Trial i plans environment seed i open-loop with 2000 rollouts (the paper's budget) and executes
 the best plan; success % is reported with its standard error. Every finished trial is appended
@@ -139,7 +141,7 @@ def reuse_identical(rows: list[dict[str, Any]], out: Path, methods: list[str], t
 
 def table(rows: list[dict[str, Any]], methods: list[str], tasks: list[str], budget: int = BUDGET) -> None:
     print(f"\nsuccess % ± s.e. (mean return) over environment seeds; budget {budget}; paper = table 5")
-    print(f"{'method':15s}" + "".join(f"{t:>30s}" for t in tasks) + f"{'median s/trial':>16s}")
+    print(f"{'method':22s}" + "".join(f"{t:>30s}" for t in tasks) + f"{'median s/trial':>16s}")
     for m in methods:
         cells = []
         walls = []
@@ -155,7 +157,29 @@ def table(rows: list[dict[str, Any]], methods: list[str], tasks: list[str], budg
             paper = PAPER.get(m, (None,) * 3)[TASKS.index(t)]
             ptxt = f" [{paper}]" if paper is not None else ""
             cells.append(f"{s.mean():5.1f} ± {se:4.1f} ({ret:6.2f}) n={len(s)}{ptxt}".rjust(30))
-        print(f"{m:15s}" + "".join(cells) + f"{np.median(walls) if walls else float('nan'):16.2f}")
+        print(f"{m:22s}" + "".join(cells) + f"{np.median(walls) if walls else float('nan'):16.2f}")
+
+
+def paired(rows: list[dict[str, Any]], methods: list[str], tasks: list[str], base: str,
+           budget: int = BUDGET) -> None:
+    """Each label's success % minus ``base``'s on the seeds both ran (paired: the same layouts),
+    mean ± s.e. of the per-seed differences: how much one change moves the success rate."""
+    print(f"\npaired difference in success % (label - {base}) over the seeds both ran, mean ± s.e.")
+    print(f"{'method':22s}" + "".join(f"{t:>24s}" for t in tasks))
+    got = {(r["task"], r["method"], r["seed"]): r["success"] for r in rows if r["budget"] == budget}
+    for m in methods:
+        if m == base:
+            continue
+        cells = []
+        for t in tasks:
+            seeds = sorted(s for (tt, mm, s) in got if tt == t and mm == m and (t, base, s) in got)
+            if not seeds:
+                cells.append(f"{'—':>24s}")
+                continue
+            d = 100 * np.array([got[t, m, s] - got[t, base, s] for s in seeds], float)
+            se = d.std(ddof=1) / np.sqrt(len(d)) if len(d) > 1 else 0.0
+            cells.append(f"{d.mean():+6.1f} ± {se:4.1f} n={len(d)}".rjust(24))
+        print(f"{m:22s}" + "".join(cells))
 
 
 def speed() -> None:
@@ -226,6 +250,9 @@ def main() -> None:
     ap.add_argument("--speed", action="store_true", help="time one trial by part instead")
     ap.add_argument("--report", action="store_true",
                     help="print the table of the trials stored so far, running none")
+    ap.add_argument("--against", default=None, metavar="LABEL",
+                    help="also print each label's paired difference in success %% against LABEL "
+                         "(e.g. lap3-paper for the ablation rows)")
     args = ap.parse_args()
     if args.speed:
         speed()
@@ -234,14 +261,19 @@ def main() -> None:
     out = Path(args.out)
     rows = load_rows(out)
     if args.report:
-        table([r for r in rows if r["seed"] < args.seeds and r["budget"] == args.budget], methods, tasks,
-              args.budget)
+        kept = [r for r in rows if r["seed"] < args.seeds and r["budget"] == args.budget]
+        table(kept, methods, tasks, args.budget)
+        if args.against:
+            paired(kept, methods, tasks, args.against, args.budget)
         return
     rows += reuse_identical(rows, out, methods, tasks, args.seeds, args.budget)
     have = {(r["task"], r["method"], r["seed"]) for r in rows if r["budget"] == args.budget}
     jobs = [(t, m, s) for s in range(args.seeds) for t in tasks for m in methods if (t, m, s) not in have]
     rows += run_missing(one, jobs, out, args.workers, (args.budget,))
-    table([r for r in rows if r["seed"] < args.seeds], methods, tasks, args.budget)
+    kept = [r for r in rows if r["seed"] < args.seeds]
+    table(kept, methods, tasks, args.budget)
+    if args.against:
+        paired(kept, methods, tasks, args.against, args.budget)
 
 
 if __name__ == "__main__":
