@@ -42,7 +42,8 @@ METHODS = ("lap3", "lap3-paper", "cem", "cmaes", "random", "random-s8", "lamcts"
 ``-L<n>`` caps the tree at n leaves and ``-dil`` splits the most diluted leaf first (appendix
 B.5; with ``-L<n>``); ``-nogrow``, ``-recomb``, ``-stdsplit``, ``-ge20``, ``-batch20`` and
 ``-cnnbg`` revert one of the authors' code choices in ``lap3-paper`` (:data:`CODE_ABLATIONS`),
-``-code0`` all of them (lap3's earlier paper preset);
+``-code0`` all of them (lap3's earlier paper preset); ``-grow``, ``-cmaws``, ``-rawsplit``, ``-gt20``,
+``-batch1`` and ``-cnnmean`` turn one of them on in the recommended ``lap3`` (:data:`CODE_ON`);
 ``-strict`` counts a goal only with no wall between agent and goal (any method). ``random`` is
 the authors' random shooting (actions from N(0, 1)), ``random-s8`` the same from N(0, 8^2)."""
 AR_RHO = 0.9
@@ -57,6 +58,13 @@ CODE_ABLATIONS: dict[str, tuple[str, ...]] = {
 """The paper preset with one of the authors' code-level choices reverted to lap3's (issue 12's
 ablation rows; ``-batch20`` and ``-cnnbg`` revert the other two: 20 candidates per selection,
 and the cached CNN(frames - background) latent)."""
+CODE_ON: dict[str, tuple[str, ...]] = {
+    "grow": ("grow_leaves",), "cmaws": ("warm_start",),
+    "rawsplit": ("standardize", "kmeans_restarts", "svm_max_samples"), "gt20": ("leaf_size",),
+}
+"""The recommended preset with one of the authors' code choices turned on (the same items as
+:data:`CODE_ABLATIONS`; ``-batch1`` and ``-cnnmean`` the other two): which behaviour of each item
+the recommended preset should keep."""
 PAPER_BATCH = 1  # the authors' LaP3: one candidate per selection
 BUDGET = 2000
 BATCH = 20  # candidates per ask: rollouts are simulated in batches
@@ -66,7 +74,7 @@ SPEED_PAIRS = 7  # seeds of the alternating LaP3/CMA-ES pairs timed by --speed
 def method_options(label: str, task: str) -> tuple[str, dict[str, Any], str, float, int, dict[str, Any]]:
     """(registered method, options, latent of the objective, action correlation, candidates per
     ask, other task options) of a label."""
-    from lap3.optimizers.presets import CODE_CHOICES_OFF, preset
+    from lap3.optimizers.presets import AUTHORS_CODE, CODE_CHOICES_OFF, preset
 
     parts = label.split("-")
     base, mods = parts[0], parts[1:]
@@ -83,8 +91,14 @@ def method_options(label: str, task: str) -> tuple[str, dict[str, Any], str, flo
                 opts.update(ABLATIONS[m])
             elif m in CODE_ABLATIONS:  # back to lap3's own value of those options
                 opts.update({k: CODE_CHOICES_OFF[k] for k in CODE_ABLATIONS[m]})
+            elif m in CODE_ON and not paper:  # the authors' value of those options
+                opts.update({k: AUTHORS_CODE[k] for k in CODE_ON[m]})
             elif m == "batch20":
                 batch = BATCH
+            elif m == "batch1" and not paper:
+                batch = PAPER_BATCH
+            elif m == "cnnmean" and not paper:
+                latent = "cnn-authors"
             elif m == "cnnbg":
                 latent = "cnn"
             elif m == "code0":  # lap3's earlier paper preset: none of the authors' code choices
