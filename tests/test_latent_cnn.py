@@ -250,3 +250,24 @@ def test_compiled_layer_takes_inputs_in_any_sample_order(rollouts: dict[str, np.
     assert np.array_equal(outs["numba", "sorted"], outs["numpy", "sorted"])
     assert np.array_equal(outs["numba", "shuffled"], outs["numpy", "shuffled"])
     np.testing.assert_allclose(outs["numba", "shuffled"], outs["numba", "sorted"], rtol=1e-5, atol=1e-4)
+
+
+def test_compiled_layer_with_other_channel_counts(rollouts: dict[str, np.ndarray],
+                                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    """The compiled layer specialises 6 channels (the authors' CNN); other counts take its generic
+    loop: the NumPy layer's bits there too, and the dense forward pass up to rounding."""
+    lay = maze_like_layout()
+    feat = lc.CNNFeaturizer.from_layout(lay, seed=3)
+    cnn = lc.RandomCNN3D(2, channels=(3, 4, 5, 7))
+    bg = feat.background.astype(np.float32)
+    tables = lc.PatternTables(cnn, lambda d: np.where(d[:, None, None, None], -bg, np.float32(0.0)))
+    frames = np.ascontiguousarray(rollouts["frames"][:5])
+    outs = {}
+    for kernel in ("numba", "numpy"):
+        monkeypatch.setattr(lc, "SPARSE_KERNEL", kernel)
+        outs[kernel] = lc._encode_sparse(cnn, frames, feat.background,
+                                         lambda v, t, i, j: v.astype(np.float32) - bg[i, j], tables, 32, {})
+    assert outs["numba"].shape == (5, 7 * 2 * 8 * 10)
+    assert np.array_equal(outs["numba"], outs["numpy"])
+    dense = cnn.forward(frames.astype(np.float32) - bg)
+    np.testing.assert_allclose(outs["numba"], dense, rtol=1e-4, atol=1e-3)

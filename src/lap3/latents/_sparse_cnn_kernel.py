@@ -39,6 +39,16 @@ def _taps(g1: int, g2: int, cout: int) -> Any:  # pragma: no cover
 @njit(cache=True, nogil=True, boundscheck=False)
 def sparse_layer(canvas: Any, b: Any, q: Any, contrib: Any, pids: Any, pre: Any, post: Any,
                  n_samples: int, shp: Any, cout: int) -> tuple[Any, Any, Any, Any]:  # pragma: no cover
+    """One layer (:func:`_layer`). The authors' CNN has 6 channels in every layer: with the channel
+    count a compile-time constant the channel loops unroll, which halves the time (same code)."""
+    if cout == 6:
+        return _layer(canvas, b, q, contrib, pids, pre, post, n_samples, shp, 6)
+    return _layer(canvas, b, q, contrib, pids, pre, post, n_samples, shp, cout)
+
+
+@njit(cache=True, nogil=True, boundscheck=False, inline="always")
+def _layer(canvas: Any, b: Any, q: Any, contrib: Any, pids: Any, pre: Any, post: Any,
+           n_samples: int, shp: Any, cout: int) -> tuple[Any, Any, Any, Any]:  # pragma: no cover
     """One layer. ``canvas`` (at least prod(shp + 2) * cout,) float32 zeros, one sample's padded
     grid (zeros again on return); inputs sorted by sample: sample ``b`` (n,), voxel ``q`` (n, 3) of
     the unpadded grid ``shp``, conv contributions ``contrib`` (n, 27 * cout) with tap-major
