@@ -57,7 +57,10 @@ partition on CNN(|frames - batch mean|) (the ``"cnn-authors"`` latent)."""
 CODE_CHOICES_OFF: dict[str, Any] = dict(
     leaf_size=20, warm_start="recombine", grow_leaves=False, standardize=True, kmeans_restarts=2,
     svm_max_samples=500)
-""":data:`AUTHORS_CODE` reverted to lap3's own behaviour (the LaP3Config defaults)."""
+""":data:`AUTHORS_CODE` reverted to lap3's own behaviour (the LaP3Config defaults), which the
+recommended preset keeps: turned on one at a time in the recommended navigation preset, none of
+the authors' choices moved success by more than about one standard error (64 seeds at 200
+rollouts, docs/protocol.md §5), and lap3's are the cheaper."""
 
 PAPER_LAP3: dict[str, Any] = {**PAPER_TEXT_LAP3, **AUTHORS_CODE}
 """LaP3 as the authors ran it (planning families add ``latent="features"``)."""
