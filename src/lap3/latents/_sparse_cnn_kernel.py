@@ -25,6 +25,26 @@ def _max3(a: float, b: float, c: float) -> float:  # pragma: no cover - np.maxim
     return m if m >= c else c
 
 
+@njit(cache=True, nogil=True, boundscheck=False, inline="always")
+def _v(canvas: Any, pflat: Any, bc: int, bp: int, off: int) -> float:  # pragma: no cover
+    """A window voxel's pre-pool value: canvas + the pattern's table."""
+    return canvas[bc + off] + pflat[bp + off]
+
+
+@njit(cache=True, nogil=True, boundscheck=False, inline="always")
+def _frames(canvas: Any, pflat: Any, bc: int, bp: int, offs: Any, c: int) -> float:  # pragma: no cover
+    """Max over the window's frames kt of tap ``c`` (row and column fixed): taps c, c + 9, c + 18."""
+    return _max3(_v(canvas, pflat, bc, bp, offs[c]), _v(canvas, pflat, bc, bp, offs[c + 9]),
+                 _v(canvas, pflat, bc, bp, offs[c + 18]))
+
+
+@njit(cache=True, nogil=True, boundscheck=False, inline="always")
+def _column(canvas: Any, pflat: Any, bc: int, bp: int, offs: Any, kj: int) -> float:  # pragma: no cover
+    """Max of window column ``kj``: over frames, then rows (taps kj, kj + 3, kj + 6)."""
+    return _max3(_frames(canvas, pflat, bc, bp, offs, kj), _frames(canvas, pflat, bc, bp, offs, kj + 3),
+                 _frames(canvas, pflat, bc, bp, offs, kj + 6))
+
+
 @njit(cache=True, nogil=True, boundscheck=False)
 def _taps(g1: int, g2: int, cout: int) -> Any:  # pragma: no cover
     """Flat canvas offsets of the 27 taps (kt, ki, kj), lexicographic, on a padded (., g1, g2) grid."""
@@ -40,7 +60,7 @@ def _taps(g1: int, g2: int, cout: int) -> Any:  # pragma: no cover
 def sparse_layer(canvas: Any, b: Any, q: Any, contrib: Any, pids: Any, pre: Any, post: Any,
                  n_samples: int, shp: Any, cout: int) -> tuple[Any, Any, Any, Any]:  # pragma: no cover
     """One layer (:func:`_layer`). The authors' CNN has 6 channels in every layer: with the channel
-    count a compile-time constant the channel loops unroll, which halves the time (same code)."""
+    count a compile-time constant the channel loops unroll (same code, half the time)."""
     if cout == 6:
         return _layer(canvas, b, q, contrib, pids, pre, post, n_samples, shp, 6)
     return _layer(canvas, b, q, contrib, pids, pre, post, n_samples, shp, cout)
@@ -74,7 +94,6 @@ def _layer(canvas: Any, b: Any, q: Any, contrib: Any, pids: Any, pre: Any, post:
     mark = np.zeros(osize, np.bool_)
     lo = np.empty(3, np.int64)
     hi = np.empty(3, np.int64)
-    t = np.empty((27, cout), np.float32)
     kept = 0
     start = 0
     while start < n:
@@ -112,19 +131,13 @@ def _layer(canvas: Any, b: Any, q: Any, contrib: Any, pids: Any, pre: Any, post:
             # The window's voxels are padded 2u + tap: canvas + the pattern's pre-pool value.
             w0 = (((2 * u0) * g1 + 2 * u1) * g2 + 2 * u2) * cout
             pb = pid * gsize * cout + w0
-            for tap in range(27):
-                for o in range(cout):
-                    t[tap, o] = canvas[w0 + offs[tap] + o] + pflat[pb + offs[tap] + o]
             p = (pid * osize + k) * cout
             changed = False
             for o in range(cout):  # frames (kt), then rows (ki), then columns (kj)
-                r0 = _max3(_max3(t[0, o], t[9, o], t[18, o]), _max3(t[3, o], t[12, o], t[21, o]),
-                           _max3(t[6, o], t[15, o], t[24, o]))
-                r1 = _max3(_max3(t[1, o], t[10, o], t[19, o]), _max3(t[4, o], t[13, o], t[22, o]),
-                           _max3(t[7, o], t[16, o], t[25, o]))
-                r2 = _max3(_max3(t[2, o], t[11, o], t[20, o]), _max3(t[5, o], t[14, o], t[23, o]),
-                           _max3(t[8, o], t[17, o], t[26, o]))
-                last[kept, o] = _max3(r0, r1, r2)
+                bc, bp = w0 + o, pb + o
+                last[kept, o] = _max3(_column(canvas, pflat, bc, bp, offs, 0),
+                                      _column(canvas, pflat, bc, bp, offs, 1),
+                                      _column(canvas, pflat, bc, bp, offs, 2))
                 if last[kept, o] != qflat[p + o]:
                     changed = True
             if changed:
