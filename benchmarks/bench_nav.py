@@ -59,8 +59,8 @@ CODE_ABLATIONS: dict[str, tuple[str, ...]] = {
 ablation rows; ``-batch20`` and ``-cnnbg`` revert the other two: 20 candidates per selection,
 and the cached CNN(frames - background) latent)."""
 CODE_ON: dict[str, tuple[str, ...]] = {
-    "grow": ("grow_leaves",), "cmaws": ("warm_start",),
-    "rawsplit": ("standardize", "kmeans_restarts", "svm_max_samples"), "gt20": ("leaf_size",),
+    on: CODE_ABLATIONS[off] for on, off in (("grow", "nogrow"), ("cmaws", "recomb"), ("rawsplit", "stdsplit"),
+                                            ("gt20", "ge20"))
 }
 """The recommended preset with one of the authors' code choices turned on (the same items as
 :data:`CODE_ABLATIONS`; ``-batch1`` and ``-cnnmean`` the other two): which behaviour of each item
@@ -274,17 +274,12 @@ def main() -> None:
     tasks, methods = args.tasks.split(","), args.methods.split(",")
     out = Path(args.out)
     rows = load_rows(out)
-    if args.report:
-        kept = [r for r in rows if r["seed"] < args.seeds and r["budget"] == args.budget]
-        table(kept, methods, tasks, args.budget)
-        if args.against:
-            paired(kept, methods, tasks, args.against, args.budget)
-        return
-    rows += reuse_identical(rows, out, methods, tasks, args.seeds, args.budget)
-    have = {(r["task"], r["method"], r["seed"]) for r in rows if r["budget"] == args.budget}
-    jobs = [(t, m, s) for s in range(args.seeds) for t in tasks for m in methods if (t, m, s) not in have]
-    rows += run_missing(one, jobs, out, args.workers, (args.budget,))
-    kept = [r for r in rows if r["seed"] < args.seeds]
+    if not args.report:
+        rows += reuse_identical(rows, out, methods, tasks, args.seeds, args.budget)
+        have = {(r["task"], r["method"], r["seed"]) for r in rows if r["budget"] == args.budget}
+        jobs = [(t, m, s) for s in range(args.seeds) for t in tasks for m in methods if (t, m, s) not in have]
+        rows += run_missing(one, jobs, out, args.workers, (args.budget,))
+    kept = [r for r in rows if r["seed"] < args.seeds and r["budget"] == args.budget]
     table(kept, methods, tasks, args.budget)
     if args.against:
         paired(kept, methods, tasks, args.against, args.budget)
