@@ -5,6 +5,8 @@
 #   make test   create .venv, install lap3 with dev tools and every extra the tests use, run
 #               ruff, mypy and the whole test suite (a test skipped for a missing extra fails)
 #   make bench  run the synthetic benchmark against pycma and nevergrad (slow)
+#   make toolchain  install LLVM 19 (clang, opt, llc) and valgrind for the compiler task, with
+#               apt-get, when they are missing (run as root, or with sudo available)
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
@@ -12,7 +14,11 @@ export OMP_NUM_THREADS := 1
 export OPENBLAS_NUM_THREADS := 1
 export MKL_NUM_THREADS := 1
 
-.PHONY: demo demo-synthetic test lint bench bench-nav bench-minigrid clean
+.PHONY: demo demo-synthetic test lint bench bench-nav bench-minigrid toolchain clean
+
+# The compiler task's programs (docs/tasks.md §9); installed only when one is missing.
+TOOLS := clang-19 opt-19 llc-19 valgrind
+SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 $(BIN)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -38,8 +44,16 @@ lint: $(BIN)/.installed
 
 # LAP3_REQUIRE_EXTRAS=1: a test that importorskip would skip for a missing module fails instead
 # (tests/conftest.py), so CI cannot pass with an extra silently missing.
-test: lint
+test: lint toolchain
 	LAP3_REQUIRE_EXTRAS=1 $(BIN)/pytest
+
+toolchain:
+	@missing=""; for t in $(TOOLS); do command -v $$t >/dev/null 2>&1 || missing="$$missing $$t"; done; \
+	if [ -n "$$missing" ]; then \
+	  echo "installing the compiler toolchain (missing:$$missing)"; \
+	  $(SUDO) apt-get update -qq && \
+	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq clang-19 llvm-19 valgrind >/dev/null; \
+	fi
 
 bench: $(BIN)/.installed-bench
 	$(BIN)/python benchmarks/bench_synthetic.py

@@ -113,12 +113,13 @@ def run_episode(task: str | Any, method: str = "lap3", *, preset: str | None = "
             environment ``seed``, or a task object.
         method: A registered method name.
         preset: ``"paper"``, ``"recommended"`` or None (``options`` alone).
-        budget: Evaluations (default :data:`PLAN_BUDGET` for planning, else
-            :data:`OBJECTIVE_BUDGET`).
+        budget: Evaluations (default: the task's ``default_budget``, else :data:`PLAN_BUDGET`
+            for planning, :data:`OBJECTIVE_BUDGET` for an objective).
         seed: Environment seed of a planning task by name, and the optimiser's (planner's) seed.
         options: Method (and planner) options overriding the preset's.
         task_options: Task options overriding the preset's (task by name only).
-        batch_size: Candidates per ask (planning: default the preset's, else :data:`PLAN_BATCH`).
+        batch_size: Candidates per ask (planning: default the preset's, else the task's
+            ``default_batch``, else :data:`PLAN_BATCH`).
         executor, asynchronous, chunk_size, progress, callback: As :func:`lap3.minimize`.
 
     Raises:
@@ -148,9 +149,10 @@ def run_episode(task: str | Any, method: str = "lap3", *, preset: str | None = "
         # Candidates per ask: the caller's, else the preset's (the paper's LaP3 asks one per
         # selection, as the authors), else PLAN_BATCH.
         preset_batch = planner_opts.pop("batch_size", None)
-        bs = batch_size or preset_batch or PLAN_BATCH
+        bs = batch_size or preset_batch or int(getattr(task, "default_batch", PLAN_BATCH))
         planner = Planner(klass.name, horizon=int(task.horizon), action_dim=int(task.action_dim),
-                          evaluate=task.evaluate, budget=budget or PLAN_BUDGET,
+                          evaluate=task.evaluate,
+                          budget=budget or int(getattr(task, "default_budget", PLAN_BUDGET)),
                           sigma0=float(task.space.sigma0), seed=seed,
                           batch_size=bs, progress=progress,
                           callback=callback, executor=executor, asynchronous=asynchronous,

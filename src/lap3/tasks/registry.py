@@ -58,6 +58,8 @@ TASK_FAMILIES: dict[str, TaskFamily] = {
     "minigrid": TaskFamily(_lazy("lap3.tasks.minigrid:minigrid_task_names"),
                            _lazy("lap3.tasks.minigrid:MiniGridObjective"), seeded=True,
                            extra="minigrid"),
+    "compiler": TaskFamily(_lazy("lap3.tasks.compiler:compiler_task_names"),
+                           _lazy("lap3.tasks.compiler:make_compiler_task")),
 }
 
 
