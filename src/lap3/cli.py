@@ -299,32 +299,42 @@ def build_parser() -> argparse.ArgumentParser:
     _progress_arg(p)
     p.set_defaults(func=cmd_minimize)
 
-    p = sub.add_parser("plan", formatter_class=fmt, help="plan one navigation or MiniGrid episode",
-                       description="Plan one episode of a navigation (appendix H.1) or MiniGrid task "
-                                   "(appendix table 13; over action logits) open loop "
-                                   "with the paper's options for the method, print success, "
-                                   "return and time, and optionally draw the path.",
-                       epilog="example:\n  lap3 plan MazeS3 --seed 0 --method lap3 --budget 2000 "
-                              "--out maze.png")
-    p.add_argument("task", metavar="TASK", help="MazeS3, FourRooms, SelectObj, or a MiniGrid task: "
-                   "DoorKey-6x6, DoorKey-8x8, KeyCorridorS3R3, KeyCorridorS3R4, MultiRoom-N4-S5, "
-                   "MultiRoom-N6")
+    p = sub.add_parser("plan", formatter_class=fmt,
+                       help="plan one navigation, MiniGrid or compiler episode",
+                       description="Plan one episode of a navigation (appendix H.1), MiniGrid "
+                                   "(appendix table 13; over action logits) or compiler task "
+                                   "(appendix H.2: a 45-pass LLVM sequence for one program) open "
+                                   "loop with the paper's options for the method, print success, "
+                                   "return and time, and optionally draw the path (navigation, "
+                                   "MiniGrid) or write the pass sequence (compiler).",
+                       epilog="examples:\n  lap3 plan MazeS3 --seed 0 --method lap3 --budget 2000 "
+                              "--out maze.png\n  lap3 plan compiler-sha --out sha_passes.txt")
+    p.add_argument("task", metavar="TASK", help="MazeS3, FourRooms, SelectObj, a MiniGrid task "
+                   "(DoorKey-6x6, DoorKey-8x8, KeyCorridorS3R3, KeyCorridorS3R4, MultiRoom-N4-S5, "
+                   "MultiRoom-N6) or a compiler task (compiler-adpcm ... compiler-sha; lap3 list)")
     p.add_argument("--seed", type=_nonnegative_int, default=0,
                    help="environment seed, also the planner's (default 0)")
     p.add_argument("--method", default="lap3", help="optimiser name (default lap3)")
-    p.add_argument("--budget", type=_positive_int, default=2000,
-                   help="rollouts (default 2000)")
-    p.add_argument("--batch-size", type=_size, default=20, metavar="Q",
-                   help="candidate plans simulated per optimiser ask (default: 20)")
+    p.add_argument("--budget", type=_positive_int, default=None,
+                   help="rollouts (default 2000; 50 pass sequences on a compiler task)")
+    p.add_argument("--batch-size", type=_size, default=None, metavar="Q",
+                   help="candidate plans simulated per optimiser ask (default: 20; 2 on a "
+                        "compiler task; the paper's LaP3: 1)")
+    p.add_argument("--workers", type=_positive_int, default=None,
+                   help="compiler tasks: sequences compiled and run at a time (default 1)")
     p.add_argument("--preset", choices=("paper", "recommended"), default="paper",
                    help="the authors' options (default) or lap3's recommended ones (LaP3's "
                         "normalised UCB; for every method, AR(1)-correlated action coordinates)")
-    p.add_argument("--latent", choices=("cnn", "positions", "frames", "none"), default=None,
+    p.add_argument("--latent", choices=("cnn", "positions", "frames", "features", "none"),
+                   default=None,
                    help="rollout features (default: cnn for lap3, none for the others; positions: "
-                        "navigation only, frames: MiniGrid only)")
+                        "navigation only, frames: MiniGrid only, features: compiler tasks' IR "
+                        "counts)")
     p.add_argument("-o", "--option", type=parse_option, action="append", metavar="KEY=VALUE",
                    help="method option overriding the preset, repeatable")
-    p.add_argument("--out", default=None, metavar="PNG", help="draw the executed path here")
+    p.add_argument("--out", default=None, metavar="FILE",
+                   help="draw the executed path here (PNG), or write a compiler task's pass "
+                        "sequence (text)")
     _progress_arg(p)
     p.set_defaults(func=cmd_plan)
 
@@ -413,16 +423,24 @@ def cmd_minimize(args: argparse.Namespace) -> int:
 
 def cmd_plan(args: argparse.Namespace) -> int:
     """``lap3 plan``: one :func:`~lap3.planning.episode.run_episode` of a planning task."""
-    check_output("--out", args.out, picture=True)
+    from lap3.envs.compiler.toolchain import ToolchainError
     from lap3.planning.episode import run_episode
     from lap3.tasks.base import DrawsPath, PlanningTask
     from lap3.tasks.registry import missing_extra, task_family_name
 
     try:
         family = task_family_name(args.task)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from exc
+    check_output("--out", args.out, picture=family != "compiler")
+    try:
         if family == "synthetic":
             raise ValueError(f"{args.task} is not a planning task; use `lap3 minimize {args.task}`")
-        task_options = {"latent": args.latent} if args.latent else {}
+        if args.workers is not None and family != "compiler":
+            raise ValueError("--workers: only for compiler tasks")
+        task_options: dict[str, Any] = {"latent": args.latent} if args.latent else {}
+        if args.workers is not None:
+            task_options["workers"] = args.workers
         ep = run_episode(args.task, args.method, preset=args.preset, budget=args.budget,
                          seed=args.seed, options=_options(args.option), task_options=task_options,
                          batch_size=args.batch_size, progress=_show_progress(args.progress))
@@ -433,7 +451,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         raise UsageError(f"{args.task}: needs `pip install lap3[{extra}]` ({exc})") from exc
     except ValueError as exc:
         raise UsageError(str(exc)) from exc
-    except ObjectiveError as exc:
+    except (ObjectiveError, ToolchainError) as exc:
         print(f"lap3: error: {exc}", file=sys.stderr)
         return 1
     task = ep.task_object
@@ -453,7 +471,12 @@ def cmd_plan(args: argparse.Namespace) -> int:
     print(f"return      {out['return']:.6g}{length}")
     print(f"rollouts    {ep.nfev}")
     print(f"wall time   {ep.wall_s:.3f} s")
-    if args.out:
+    describe = getattr(task, "describe", None)
+    if describe is not None:
+        print(describe(ep.x))
+    if args.out and hasattr(task, "save_plan"):
+        print(f"wrote {task.save_plan(ep.x, args.out)}")
+    elif args.out:
         ok = "success" if out["success"] else "failure"
         title = f"{args.task} seed {args.seed}: {ep.method}, {ok}, return {out['return']:.3g}"
         if not isinstance(task, DrawsPath):

@@ -22,6 +22,8 @@ _BUILTIN: dict[str, str] = {
     "lamcts": "lap3.optimizers.lap3:LaMCTS",
     "lap3": "lap3.optimizers.lap3:LaP3",
     "mppi": "lap3.optimizers.mppi:MPPI",
+    "nevergrad": "lap3.optimizers.nevergrad_opt:Nevergrad",
+    "opentuner": "lap3.optimizers.opentuner_opt:OpenTuner",
     "random": "lap3.optimizers.random_search:RandomSearch",
     "randdoot": "lap3.optimizers.voot:RandDOOT",
     "voo": "lap3.optimizers.voo:VOO",

@@ -170,6 +170,10 @@ def preset(name: str, method: str, family: str = "synthetic", task: str | None =
         opts = lamcts_options(family, task)
     elif method in ("cem", "cmaes", "icem", "mppi") and family in SIGMA_INIT:
         opts = {"sigma": SIGMA_INIT[family]}
+    elif method == "nevergrad" and family == "compiler":
+        opts = {"choices": 46, "budget_hint": 50}  # 45 categorical variables of 46 passes
+    elif method == "opentuner" and family == "compiler":
+        opts = {"choices": 46}
     elif method == "random" and family == "nav" and name == "paper":
         opts = {"sigma": PAPER_RS_SIGMA}
     else:
