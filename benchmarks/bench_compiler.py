@@ -8,7 +8,7 @@
 
 Every trial runs 50 pass sequences of 45 passes on one program with one method (seed = the
 method's seed: the environment is deterministic) and keeps the best; its executed instruction
-count under callgrind (docs/tasks.md §9) is the trial's result. -O0 and -O3 are one row each.
+count under callgrind (docs/tasks.md §10) is the trial's result. -O0 and -O3 are one row each.
 Records are appended to a JSON-lines file as they finish, so an interrupted run resumes;
 evaluations are cached on disk by sequence (``LAP3_COMPILER_CACHE``), which changes no result.
 """
@@ -69,6 +69,10 @@ def method_options(label: str) -> tuple[str, dict[str, Any], str, int]:
             opts = preset("recommended", "lap3", "compiler").method
         elif base == "lap3" and m.startswith("cp") and m[2:].replace(".", "").isdigit():
             opts["cp"] = float(m[2:])
+        elif base in ("lap3", "cmaes") and m.startswith("smin") and m[4:].replace(".", "").isdigit():
+            opts["sigma_min" if base == "lap3" else "sigma"] = float(m[4:])
+        elif base == "lap3" and m == "batch2":
+            batch = 2
         elif base == "nevergrad" and m == "1p1":
             opts["optimizer"] = "DiscreteOnePlusOne"
         else:

@@ -40,8 +40,9 @@ UB_WRONG = r"""
 #include <limits.h>
 int big = INT_MAX;
 int f(int x) { return x + 1 > x; }
-int main(void) { int r = f(big); printf("%d\n", r); return r; }
+int main(void) { int r = f(big); printf("%d\n", r); return 0; }
 """
+UB_EXIT = UB_WRONG.replace("return 0;", "return r;")
 UB_CRASH = r"""
 #include <stdio.h>
 #include <limits.h>
@@ -66,6 +67,12 @@ def test_pass_list_is_autophase_and_every_pass_runs(envs: dict[str, CompilerEnv]
     for i, p in enumerate(PASSES):
         ev = env.evaluate([i])
         assert ev.ok, f"pass {i} {p.flag}: {ev.reason}"
+    # each pass that still exists runs under its own name (flags and LLVM 19 names differ only
+    # by dashes: -lowerinvoke is lower-invoke); the four renamed ones say so
+    for p in PASSES:
+        if not p.note:
+            assert p.flag.replace("-", "") in p.pipeline.replace("-", ""), p
+    assert sum(bool(p.note) for p in PASSES) == 6  # 4 successors, the duplicate, -terminate
     with pytest.raises(ValueError, match="not in 0..45"):
         pipeline([46])
     with pytest.raises(ValueError, match="unknown pass"):
@@ -125,7 +132,10 @@ def test_broken_sequences_score_worst_with_their_reason(tmp_path: Path) -> None:
     env = CompilerEnv("ub-wrong", source=UB_WRONG, cache_dir=None)
     assert env.o0.ok and env._expected == "0\n"
     ev = env.evaluate(parse_flags("-instcombine"))
-    assert not ev.ok and "wrong result" in ev.reason and ev.cost == FAIL_FACTOR * env.o0.cost
+    assert not ev.ok and ev.cost == FAIL_FACTOR * env.o0.cost
+    assert ev.reason == "wrong result (output differs from -O0)"
+    exits = CompilerEnv("ub-exit", source=UB_EXIT, cache_dir=None)
+    assert exits.evaluate(parse_flags("-instcombine")).reason == "wrong result (exit 1)"
     crash = CompilerEnv("ub-crash", source=UB_CRASH, cache_dir=None)
     ev = crash.evaluate(parse_flags("-mem2reg -instcombine"))
     assert not ev.ok and "signal 11" in ev.reason and ev.cost == crash.fail_cost
@@ -170,6 +180,7 @@ def test_ir_features_on_a_hand_counted_module() -> None:
 define i32 @f(i32 %x) {
 entry:
   %a = add nsw i32 %x, 1
+  %n = sub i32 0, %x
   %c = icmp sgt i32 %a, 10
   br i1 %c, label %yes, label %no
 
@@ -191,11 +202,11 @@ declare i32 @h(i32)
     assert c.shape == (F.N_FEATURES,)
     names = list(F.OPCODES) + list(F.STRUCTURE)
     got = {n: int(v) for n, v in zip(names, c, strict=True) if v}
-    assert got == {"add": 1, "icmp": 1, "br": 2, "mul": 1, "phi": 1, "load": 1, "store": 1,
-                   "call": 1, "ret": 1, "instructions": 10, "functions": 1, "blocks": 3,
+    assert got == {"add": 1, "sub": 1, "icmp": 1, "br": 2, "mul": 1, "phi": 1, "load": 1,
+                   "store": 1, "call": 1, "ret": 1, "instructions": 11, "functions": 1, "blocks": 3,
                    "blocks_lt15": 3, "blocks_no_phi": 2, "blocks_phi_1_3": 1, "phi_args": 2,
-                   "binop_const": 1, "memory": 2, "globals": 2, "calls_nonvoid": 1}
-    assert F.instruction_count(ir) == 10
+                   "binop_const": 2, "memory": 2, "globals": 2, "calls_nonvoid": 1}
+    assert F.instruction_count(ir) == 11
     np.testing.assert_allclose(F.normalise(c, 5.0), c / 5.0)
 
 

@@ -4,6 +4,7 @@ strict navigation success rule."""
 
 from __future__ import annotations
 
+import os
 import re
 import subprocess
 import sys
@@ -26,8 +27,14 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _fresh(code: str) -> str:
+    # A bare environment, but the BLAS library's own settings (e.g. OPENBLAS_CORETYPE) kept: they
+    # pick its kernels, hence the last bits of a product, and a checkpoint resumes bit for bit
+    # only with the same kernels.
+    env = {k: v for k, v in os.environ.items() if k.startswith(("OPENBLAS_", "MKL_", "OMP_"))}
+    env.update({"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+                "PATH": "/usr/bin:/bin"})
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
-                         env={"OMP_NUM_THREADS": "1", "PATH": "/usr/bin:/bin"})
+                         env=env)
     assert out.returncode == 0, out.stderr
     return out.stdout
 

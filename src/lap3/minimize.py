@@ -19,7 +19,7 @@ from scipy.optimize import OptimizeResult
 
 from lap3._checks import as_numbers, check_bool
 from lap3.base import Optimizer
-from lap3.registry import make_optimizer
+from lap3.registry import make_optimizer, with_budget_hint
 from lap3.space import FloatArray, Space, as_space
 
 Callback = Callable[[OptimizeResult], bool | None]
@@ -248,7 +248,7 @@ def _minimize(
                              "seed and options; pass them to its constructor instead")
     else:
         space: Space = as_space(bounds, dim=dim, x0=x0, sigma0=sigma0)
-        opt = make_optimizer(method, space, seed=seed, **options)
+        opt = make_optimizer(method, space, seed=seed, **with_budget_hint(method, options, int(budget)))
     if batch_size is not None and (isinstance(batch_size, bool)
                                    or not isinstance(batch_size, int | np.integer) or batch_size < 1):
         raise ValueError(f"batch_size: expected a positive integer, got {batch_size!r}")

@@ -61,6 +61,19 @@ def get_optimizer_class(method: str) -> type[Optimizer]:
     return klass
 
 
+def with_budget_hint(method: str, options: dict[str, Any], budget: int) -> dict[str, Any]:
+    """``options`` plus ``budget_hint=budget`` for a method whose ``Config`` has that field and
+    where it is not set: methods that choose their strategy by the budget (nevergrad's NGOpt)
+    are told the caller's (:func:`lap3.minimize`, the planner)."""
+    import dataclasses
+
+    config = getattr(get_optimizer_class(method), "Config", None)
+    if (dataclasses.is_dataclass(config) and options.get("budget_hint") is None
+            and any(f.name == "budget_hint" for f in dataclasses.fields(config))):
+        return {**options, "budget_hint": int(budget)}
+    return options
+
+
 def available_methods() -> list[str]:
     """Names of all registered optimisers."""
     return sorted(set(_BUILTIN) | set(_REGISTRY))

@@ -32,14 +32,16 @@ class NevergradConfig:
         optimizer: A name of ``nevergrad.optimizers.registry`` (e.g. ``"NGOpt"``,
             ``"DiscreteOnePlusOne"``, ``"CMA"``).
         choices: Categorical encoding with this many values per variable (D must be a multiple).
-        budget_hint: The evaluation budget, which NGOpt uses to choose its algorithm (None: unknown).
-        num_workers: Candidates nevergrad may have in flight (a batch's size).
+        budget_hint: The evaluation budget, which NGOpt uses to choose its algorithm
+            (:func:`lap3.minimize` and the planner pass theirs; None: 100 x D, a guess).
+        num_workers: Candidates nevergrad may have in flight (None: the size of the first ask,
+            i.e. the batch size).
     """
 
     optimizer: str = "NGOpt"
     choices: int | None = None
     budget_hint: int | None = None
-    num_workers: int = 1
+    num_workers: int | None = None
 
     def __post_init__(self) -> None:
         check_config_fields(self)
@@ -47,7 +49,7 @@ class NevergradConfig:
             raise ValueError(f"choices: expected an integer >= 2 or None, got {self.choices!r}")
         if self.budget_hint is not None and self.budget_hint < 1:
             raise ValueError(f"budget_hint: expected a positive integer or None, got {self.budget_hint!r}")
-        if self.num_workers < 1:
+        if self.num_workers is not None and self.num_workers < 1:
             raise ValueError(f"num_workers: expected a positive integer, got {self.num_workers!r}")
 
 
@@ -79,18 +81,33 @@ class Nevergrad(Optimizer):
             param: Any = ng.p.Choice(list(range(cfg.choices)), repetitions=sp.dim // cfg.choices,
                                      deterministic=True)  # the argmax of its weights
         elif sp.lower is not None and sp.upper is not None:
-            param = ng.p.Array(init=np.asarray(sp.x0, float)).set_bounds(sp.lower, sp.upper)
+            # nevergrad searches [0, 1]^D and lap3 maps it onto the box (any box: nevergrad's
+            # own bound transforms fail on boxes as wide as 1e200).
+            init = np.clip((np.asarray(sp.x0, float) - sp.lower) / sp.width, 0.0, 1.0)
+            param = ng.p.Array(init=init).set_bounds(0.0, 1.0)
         else:
             param = ng.p.Array(init=np.asarray(sp.x0, float)).set_mutation(sigma=float(sp.sigma0))
         param.random_state = np.random.RandomState(int(self.child_rng(0).integers(2**31 - 1)))
         self._param = param
-        self._opt = ng.optimizers.registry[cfg.optimizer](parametrization=param, budget=cfg.budget_hint,
-                                                           num_workers=cfg.num_workers)
+        self._opt: Any = None  # made at the first ask (num_workers=None: that ask's size)
         self._cands: dict[int, Any] = {}
+
+    def _optimizer(self, n: int) -> Any:
+        if self._opt is None:
+            ng = _nevergrad()
+            cfg = self.config
+            self._opt = ng.optimizers.registry[cfg.optimizer](
+                parametrization=self._param, budget=cfg.budget_hint or 100 * self.space.dim,
+                num_workers=cfg.num_workers or max(1, n))
+        return self._opt
 
     def _encode(self, value: Any) -> FloatArray:
         if self.config.choices is None:
-            return np.asarray(value, dtype=float).reshape(-1)
+            u = np.asarray(value, dtype=float).reshape(-1)
+            sp = self.space
+            if sp.lower is None or sp.upper is None:
+                return u
+            return np.clip(sp.lower + u * sp.width, sp.lower, sp.upper)
         k = self.config.choices
         idx = np.asarray(value, dtype=np.intp)
         out = np.zeros((idx.size, k))
@@ -99,13 +116,24 @@ class Nevergrad(Optimizer):
 
     def _decode(self, x: FloatArray) -> Any:
         if self.config.choices is None:
-            return np.asarray(x, dtype=float)
+            sp = self.space
+            if sp.lower is None or sp.upper is None:
+                return np.asarray(x, dtype=float)
+            return np.clip((np.asarray(x, float) - sp.lower) / sp.width, 0.0, 1.0)
         return tuple(int(i) for i in np.argmax(x.reshape(-1, self.config.choices), axis=1))
 
     def _ask(self, n: int, tickets: IntArray) -> FloatArray:
         rows = []
+        opt = self._optimizer(n)
         for t in tickets:
-            cand = self._opt.ask()
+            try:
+                cand = opt.ask()
+            except AssertionError:
+                # More candidates in flight than the algorithm nevergrad chose can propose: a
+                # draw from the parametrization instead (told back as a point it did not ask).
+                cand = None
+                rows.append(self._encode(self._param.sample().value))
+                continue
             self._cands[int(t)] = cand
             rows.append(self._encode(cand.value))
         return np.asarray(rows, dtype=float).reshape(n, self.space.dim)
@@ -116,4 +144,4 @@ class Nevergrad(Optimizer):
             cand = self._cands.pop(int(t), None) if t >= 0 else None
             if cand is None:  # a point nevergrad did not propose (e.g. a user's initial guess)
                 cand = self._param.spawn_child(new_value=self._decode(x))
-            self._opt.tell(cand, float(v))
+            self._optimizer(1).tell(cand, float(v))

@@ -4,8 +4,8 @@
 evolution, greedy mutation and Nelder-Mead, ``AUCBanditMetaTechniqueA``) through its
 ``TuningRunManager`` API, with an in-memory results database. With ``choices=k`` the D
 coordinates are D/k categorical variables (``EnumParameter`` of k values: the compiler task's
-45 passes of 46), each asked point being the one-hot logit matrix of its choices; without, the
-space must be a box (``FloatParameter`` per coordinate).
+45 passes of 46), each asked point being the one-hot logit matrix of its choices; without, each
+coordinate is a ``FloatParameter`` over the box (an unbounded space: the prior's x0 ± 3 sigma0).
 
 OpenTuner draws from Python's and NumPy's global generators: lap3 keeps their states of its
 own (seeded from the optimiser's generator) and swaps them in only around OpenTuner's calls,
@@ -84,10 +84,11 @@ class OpenTuner(Optimizer):
             for n in self._names:
                 manip.add_parameter(EnumParameter(n, list(range(cfg.choices))))
         else:
-            if sp.lower is None or sp.upper is None:
-                raise ValueError("method opentuner: needs a box space, or choices= for a categorical one")
+            lower, upper = sp.lower, sp.upper
+            if lower is None or upper is None:  # the prior's x0 +- 3 sigma0
+                lower, upper = sp.x0 - 3.0 * sp.sigma0, sp.x0 + 3.0 * sp.sigma0
             self._names = [f"x{i}" for i in range(sp.dim)]
-            for n, lo, hi in zip(self._names, sp.lower, sp.upper, strict=True):
+            for n, lo, hi in zip(self._names, lower, upper, strict=True):
                 manip.add_parameter(FloatParameter(n, float(lo), float(hi)))
         args = ot.default_argparser().parse_args([])
         args.database = "sqlite://"  # in memory

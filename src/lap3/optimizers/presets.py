@@ -68,7 +68,7 @@ PAPER_LAP3: dict[str, Any] = {**PAPER_TEXT_LAP3, **AUTHORS_CODE}
 COMPILER_LAP3: dict[str, Any] = dict(n_init=5, repartition_every=10, cp=1.0)
 """On the compiler task (appendix H.2): 5 initial samples of the 50 (the paper's), a rebuild
 every 10 evaluations (the paper does not say; with 50 it would never rebuild) and Cp chosen on
-the held-out program (docs/tasks.md §9; the returns are fractions of the -O0 count)."""
+the held-out program (docs/tasks.md §10; the returns are fractions of the -O0 count)."""
 
 PAPER_PLANNER: dict[str, Any] = {"batch_size": 1}
 """The paper's LaP3 plans with one candidate per selection and evaluation (authors' code)."""
@@ -171,7 +171,7 @@ def preset(name: str, method: str, family: str = "synthetic", task: str | None =
     elif method in ("cem", "cmaes", "icem", "mppi") and family in SIGMA_INIT:
         opts = {"sigma": SIGMA_INIT[family]}
     elif method == "nevergrad" and family == "compiler":
-        opts = {"choices": 46, "budget_hint": 50}  # 45 categorical variables of 46 passes
+        opts = {"choices": 46}  # 45 categorical variables of 46 passes
     elif method == "opentuner" and family == "compiler":
         opts = {"choices": 46}
     elif method == "random" and family == "nav" and name == "paper":

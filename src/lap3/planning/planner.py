@@ -37,7 +37,7 @@ from lap3._checks import check_positive
 from lap3.base import Optimizer, make_config
 from lap3.minimize import Callback, ObjectiveError, _result, _split_output, maximize
 from lap3.planning.action_noise import AR1Actions
-from lap3.registry import get_optimizer_class, make_optimizer
+from lap3.registry import get_optimizer_class, make_optimizer, with_budget_hint
 from lap3.space import FloatArray, Space
 
 Evaluate = Callable[[Any, FloatArray], Any]
@@ -187,7 +187,8 @@ class Planner:
         x0 = (np.zeros(self.dim) if warm_start is None
               else self.basis.to_coords(self._check_seq(warm_start)[None])[0])
         space = Space.gaussian(x0, self.sigma0)
-        return make_optimizer(self.method, space, seed=self._plan_seed(), **self.method_options)
+        opts = with_budget_hint(self.method, self.method_options, self.budget)
+        return make_optimizer(self.method, space, seed=self._plan_seed(), **opts)
 
     def _check_seq(self, seq: ArrayLike) -> FloatArray:
         a = np.asarray(seq, dtype=float)

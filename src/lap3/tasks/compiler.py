@@ -1,4 +1,4 @@
-"""Compiler phase ordering as a planning task (appendix H.2, tables 8, 14, 18; docs/tasks.md §9).
+"""Compiler phase ordering as a planning task (appendix H.2, tables 8, 14, 18; docs/tasks.md §10).
 
 A plan is a 45 x 46 matrix of logits; position t applies the pass ``argmax`` of row t (the
 paper's encoding of discrete actions, as on MiniGrid), so that every continuous optimiser

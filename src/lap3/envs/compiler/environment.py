@@ -1,4 +1,4 @@
-"""Compile, run and measure a program under a pass sequence (appendix H.2; docs/tasks.md §9).
+"""Compile, run and measure a program under a pass sequence (appendix H.2; docs/tasks.md §10).
 
 One evaluation of a sequence on a program:
 

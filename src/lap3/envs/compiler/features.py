@@ -1,4 +1,4 @@
-"""Program features of textual LLVM IR (docs/tasks.md §9): LaP³'s partition latent on the compiler task.
+"""Program features of textual LLVM IR (docs/tasks.md §10): LaP³'s partition latent on the compiler task.
 
 AutoPhase (Haj-Ali et al., MLSys 2020) described a program by 56 counts of its IR: instructions
 by opcode, basic blocks by size and by their phi nodes, and a few kinds (binary operations with

@@ -1,4 +1,4 @@
-"""The compiler task's toolchain (docs/tasks.md §9): LLVM 19's ``clang``, ``opt`` and ``llc``, and
+"""The compiler task's toolchain (docs/tasks.md §10): LLVM 19's ``clang``, ``opt`` and ``llc``, and
 ``valgrind``.
 
 Debian's ``clang-19``, ``llvm-19`` and ``valgrind`` packages provide them (``make toolchain``

@@ -38,7 +38,7 @@
  * J. G. Fletcher, "An Arithmetic Checksum for Serial Transmissions",
  * IEEE Transactions on Communications 30(1), 1982.
  *
- * Written for lap3. Not part of the nine-program table: held out for choosing settings (docs/tasks.md §9).
+ * Written for lap3. Not part of the nine-program table: held out for choosing settings (docs/tasks.md §10).
  */
 #include <stdio.h>
 #include <stdint.h>
