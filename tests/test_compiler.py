@@ -259,3 +259,24 @@ def test_missing_tool_names_the_install_command(monkeypatch: pytest.MonkeyPatch)
         tc.find_toolchain.cache_clear()
     with pytest.raises(ValueError, match="unknown program"):
         CompilerObjective("linpack", cache_dir=None)
+
+
+def test_runner_tables_and_a_small_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from lap3.runner import ResultStore, get_experiment, run_experiment
+
+    t8 = get_experiment("table8")
+    rows = {s.row for s in t8.settings}
+    assert rows == {"RS", "CMA-ES", "OpenTuner", "NGOpt", "LaP3"} and len(t8.settings) == 45
+    lap3_row = next(s for s in t8.settings if s.row == "LaP3")
+    opts = dict(lap3_row.options)
+    assert opts["n_init"] == 5 and opts["batch_size"] == 1 and opts["latent"] == "features"
+    assert dict(next(s for s in t8.settings if s.row == "NGOpt").options)["choices"] == 46
+    nolat = next(s for s in get_experiment("table18").settings if s.row == "LaP3-nolatent")
+    assert dict(nolat.options)["latent"] == "x" and dict(nolat.task_kwargs)["latent"] == "none"
+    monkeypatch.setenv("LAP3_COMPILER_CACHE", str(tmp_path / "cache"))
+    store = ResultStore(tmp_path / "r.sqlite")
+    summary = run_experiment(get_experiment("compiler-small"), store, trials=1, workers=1)
+    assert not summary.failures
+    recs = store.records("compiler-small")
+    assert len(recs) == 2 and all(r.nfev == 10 for r in recs)
+    assert all(0.0 < r.metrics["return"] < 1.0 for r in recs)

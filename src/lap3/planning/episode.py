@@ -26,8 +26,9 @@ from lap3.space import FloatArray
 from lap3.tasks.base import PlanningTask
 from lap3.tasks.registry import make_task, task_family_name
 
-PLANNER_OPTIONS = ("action_corr",)
-"""Options that go to the :class:`~lap3.planning.planner.Planner`, not the optimiser."""
+PLANNER_OPTIONS = ("action_corr", "batch_size")
+"""Options that go to the :class:`~lap3.planning.planner.Planner`, not the optimiser
+(``batch_size`` among options: candidates per ask, as the ``batch_size`` argument)."""
 TASK_LATENT = "task"
 """``latent="task"`` (or ``"features"``) is replaced by the task's own ``partition_latent``
 (e.g. ``"nav-cnn-authors:MazeS3:7"``, which depends on the episode's seed; ``"x"`` for a task

@@ -31,6 +31,7 @@ from lap3.runner.report import (
 from lap3.runner.rerun import Rerun, rerun_trial
 from lap3.runner.store import DEFAULT_DB, ResultStore, TrialRecord
 from lap3.runner.tables import nav_grid  # registers the paper's tables and the nav tasks
+from lap3.runner.tables_compiler import compiler_grid  # registers the compiler tables
 from lap3.runner.tables_minigrid import minigrid_grid  # registers the MiniGrid tables and tasks
 from lap3.tasks.registry import available_tasks, register_task_family
 
@@ -49,6 +50,7 @@ __all__ = [
     "TrialRecord",
     "available_experiments",
     "available_tasks",
+    "compiler_grid",
     "format_table",
     "get_experiment",
     "minigrid_grid",
