@@ -32,13 +32,14 @@ from lap3.envs.compiler.environment import HELD_OUT, PROGRAMS  # noqa: E402
 
 BUDGET = 50
 TABLES = {
-    "8": ("o0", "o3", "random", "cmaes", "opentuner", "lap3", "nevergrad", "nevergrad-1p1"),
+    "8": ("o0", "o3", "random", "cmaes", "opentuner", "nevergrad", "lap3", "lap3-rec"),
     "14": ("lap3", "lap3-mean"),
     "18": ("lap3", "lap3-nolatent"),
 }
 """Rows of each table. ``opentuner`` is the paper's OpenTuner baseline (its default ensemble over
 45 categorical variables); ``nevergrad`` is NGOpt over the same variables (the peer a user would
-pick today), ``-1p1`` nevergrad's DiscreteOnePlusOne."""
+pick today; ``-1p1``: its DiscreteOnePlusOne, the worst on the held-out crc32); ``lap3-rec``
+is lap3's recommended preset (values normalised, Cp 0.5, 2 candidates per ask)."""
 CPS = (0.5, 1.0, 2.0, 4.0)
 """Cp values tried on the held-out program (appendix H.2 leaves Cp open)."""
 PAPER_TABLE8 = {
@@ -65,8 +66,9 @@ def method_options(label: str) -> tuple[str, dict[str, Any], str, int]:
             opts["node_value"] = "mean"
         elif base == "lap3" and m == "nolatent":
             opts["latent"], latent = "x", "none"
-        elif base == "lap3" and m == "rec":
-            opts = preset("recommended", "lap3", "compiler").method
+        elif base == "lap3" and m == "rec":  # lap3's recommended preset, with its batch
+            rec = preset("recommended", "lap3", "compiler")
+            opts, batch = dict(rec.method), int(rec.planner.get("batch_size", 2))
         elif base == "lap3" and m.startswith("cp") and m[2:].replace(".", "").isdigit():
             opts["cp"] = float(m[2:])
         elif base in ("lap3", "cmaes") and m.startswith("smin") and m[4:].replace(".", "").isdigit():
