@@ -94,3 +94,19 @@ def test_plan_compiler_task_prints_and_writes_the_sequence(
         tc.find_toolchain.cache_clear()
     err = capsys.readouterr().err
     assert code == 1 and "not found" in err and "apt-get install" in err and "Traceback" not in err
+
+
+def test_minimize_and_the_planner_tell_nevergrad_the_budget() -> None:
+    import lap3
+
+    res = lap3.minimize(lambda X: (np.atleast_2d(X) ** 2).sum(1), (-1, 1), 12, dim=3,
+                        method="nevergrad", seed=0, vectorized=True)
+    assert res.optimizer.config.budget_hint == 12 and res.nfev == 12
+    kept = lap3.minimize(lambda X: (np.atleast_2d(X) ** 2).sum(1), (-1, 1), 12, dim=3,
+                         method="nevergrad", seed=0, vectorized=True, budget_hint=500)
+    assert kept.optimizer.config.budget_hint == 500
+    planner = lap3.Planner("nevergrad", horizon=4, action_dim=2, budget=9,
+                           evaluate=lambda s, A: -(A**2).sum(axis=(1, 2)))
+    planner.plan(None)
+    assert planner.last_result is not None
+    assert planner.last_result.optimizer.config.budget_hint == 9
