@@ -44,7 +44,12 @@ def test_categorical_peer_beats_random_with_twice_the_budget(method: str, opts: 
 
 
 @pytest.mark.parametrize("method", ["nevergrad", "opentuner"])
-def test_categorical_asks_are_one_hot_and_seeded(method: str) -> None:
+def test_categorical_asks_are_one_hot_and_seeded(method: str, tmp_path: Path,
+                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    import logging
+
+    monkeypatch.chdir(tmp_path)
+    handlers = list(logging.getLogger().handlers)
     sp = Space.gaussian(0.0, 1.0, dim=N_VARS * K)
     state = random.getstate()
     a = make_optimizer(method, sp, seed=3, choices=K)
@@ -58,6 +63,11 @@ def test_categorical_asks_are_one_hot_and_seeded(method: str) -> None:
     np.testing.assert_array_equal(a.ask(2), b.ask(2))
     if method == "opentuner":
         assert random.getstate() == state  # the caller's global generator is left alone
+    # nor the caller's logging, nor files in the working directory
+    assert logging.getLogger().handlers == handlers and logging.Formatter.__module__ == "logging"
+    assert not any(getattr(h, "baseFilename", "").endswith("opentuner.log")
+                   for h in logging.getLogger().handlers)
+    assert list(tmp_path.iterdir()) == []
     with pytest.raises(ValueError, match="does not divide"):
         make_optimizer(method, Space.gaussian(0.0, 1.0, dim=10), seed=0, choices=K)
 

@@ -54,6 +54,12 @@ def _opentuner() -> Any:
     except ImportError as exc:
         raise ImportError("method opentuner needs the opentuner package: "
                           "pip install 'lap3[bench]' (or pip install opentuner)") from exc
+    import opentuner.tuningrunmain as main
+
+    # OpenTuner would set up the root logger (console, and a file opentuner.log in the working
+    # directory) when a run starts, and replaces logging.Formatter when imported: undo both.
+    main.init_logging = lambda: None
+    logging.Formatter = getattr(main, "_OldFormatter", logging.Formatter)
     logging.getLogger("opentuner").setLevel(logging.ERROR)  # its progress notes
     return opentuner
 
