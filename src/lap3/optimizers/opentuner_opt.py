@@ -59,7 +59,7 @@ def _opentuner() -> Any:
     # OpenTuner would set up the root logger (console, and a file opentuner.log in the working
     # directory) when a run starts, and replaces logging.Formatter when imported: undo both.
     main.init_logging = lambda: None
-    logging.Formatter = getattr(main, "_OldFormatter", logging.Formatter)
+    logging.Formatter = getattr(main, "_OldFormatter", logging.Formatter)  # type: ignore[misc]
     logging.getLogger("opentuner").setLevel(logging.ERROR)  # its progress notes
     return opentuner
 
