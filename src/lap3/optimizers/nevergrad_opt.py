@@ -90,15 +90,17 @@ class Nevergrad(Optimizer):
         param.random_state = np.random.RandomState(int(self.child_rng(0).integers(2**31 - 1)))
         self._param = param
         self._opt: Any = None  # made at the first ask (num_workers=None: that ask's size)
+        self._workers = 1
         self._cands: dict[int, Any] = {}
 
     def _optimizer(self, n: int) -> Any:
         if self._opt is None:
             ng = _nevergrad()
             cfg = self.config
+            self._workers = cfg.num_workers or max(1, n)
             self._opt = ng.optimizers.registry[cfg.optimizer](
                 parametrization=self._param, budget=cfg.budget_hint or 100 * self.space.dim,
-                num_workers=cfg.num_workers or max(1, n))
+                num_workers=self._workers)
         return self._opt
 
     def _encode(self, value: Any) -> FloatArray:
@@ -126,12 +128,16 @@ class Nevergrad(Optimizer):
         rows = []
         opt = self._optimizer(n)
         for t in tickets:
-            try:
-                cand = opt.ask()
-            except AssertionError:
-                # More candidates in flight than the algorithm nevergrad chose can propose: a
-                # draw from the parametrization instead (told back as a point it did not ask).
-                cand = None
+            cand = None
+            if len(self._cands) < self._workers:
+                try:
+                    cand = opt.ask()
+                except AssertionError:  # the algorithm nevergrad chose has nothing to propose
+                    cand = None
+            if cand is None:
+                # More candidates in flight than nevergrad was set up for (its sequential
+                # algorithms would block waiting for a tell): a draw from the parametrization,
+                # told back as a point it did not ask.
                 rows.append(self._encode(self._param.sample().value))
                 continue
             self._cands[int(t)] = cand
