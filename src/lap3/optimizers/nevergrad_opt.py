@@ -91,6 +91,7 @@ class Nevergrad(Optimizer):
         self._param = param
         self._opt: Any = None  # made at the first ask (num_workers=None: that ask's size)
         self._workers = 1
+        self._early: list[tuple[Any, float]] = []
         self._cands: dict[int, Any] = {}
 
     def _optimizer(self, n: int) -> Any:
@@ -101,6 +102,9 @@ class Nevergrad(Optimizer):
             self._opt = ng.optimizers.registry[cfg.optimizer](
                 parametrization=self._param, budget=cfg.budget_hint or 100 * self.space.dim,
                 num_workers=self._workers)
+            for value, loss in self._early:  # points told before the first ask
+                self._opt.tell(self._param.spawn_child(new_value=value), loss)
+            self._early.clear()
         return self._opt
 
     def _encode(self, value: Any) -> FloatArray:
@@ -149,5 +153,8 @@ class Nevergrad(Optimizer):
         for x, v, t in zip(X, values, tickets, strict=True):
             cand = self._cands.pop(int(t), None) if t >= 0 else None
             if cand is None:  # a point nevergrad did not propose (e.g. a user's initial guess)
+                if self._opt is None:  # kept until the first ask sets nevergrad up
+                    self._early.append((self._decode(x), float(v)))
+                    continue
                 cand = self._param.spawn_child(new_value=self._decode(x))
-            self._optimizer(1).tell(cand, float(v))
+            self._opt.tell(cand, float(v))
