@@ -73,6 +73,16 @@ def method_options(label: str) -> tuple[str, dict[str, Any], str, int]:
             opts["cp"] = float(m[2:])
         elif base in ("lap3", "cmaes") and m.startswith("smin") and m[4:].replace(".", "").isdigit():
             opts["sigma_min" if base == "lap3" else "sigma"] = float(m[4:])
+        elif base == "lap3" and m == "cat":  # the categorical inner sampler
+            opts.update(sampler="categorical", categories=46)
+        elif base == "lap3" and m == "leng":
+            opts["mutation_schedule"] = "lengler"
+        elif base == "lap3" and m.startswith("mr") and m[2:].replace(".", "").isdigit():
+            opts["mutation_rate"] = float(m[2:])
+        elif base == "lap3" and m.startswith("xo") and m[2:].replace(".", "").isdigit():
+            opts["crossover"] = float(m[2:])
+        elif base == "lap3" and m.startswith("ni") and m[2:].isdigit():
+            opts["n_init"] = int(m[2:])
         elif base == "lap3" and m == "batch2":
             batch = 2
         elif base == "nevergrad" and m == "1p1":

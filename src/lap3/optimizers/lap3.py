@@ -33,13 +33,22 @@ from lap3.partition.split import SplitConfig
 from lap3.partition.tree import SPLIT_POLICIES, Node, PartitionTree
 from lap3.partition.ucb import select_leaf
 from lap3.partition.view import PartitionView
-from lap3.samplers import CMAESSampler, FlowSampler, InnerSampler, LeafContext, TuRBOSampler, UniformSampler
+from lap3.samplers import (
+    CategoricalSampler,
+    CMAESSampler,
+    FlowSampler,
+    InnerSampler,
+    LeafContext,
+    TuRBOSampler,
+    UniformSampler,
+)
 from lap3.samplers.cmaes import WARM_STARTS
 from lap3.space import FloatArray
 
 # Child-stream keys (see Optimizer.child_rng).
 _RNG_SELECT, _RNG_SAMPLER, _RNG_INIT, _RNG_FLOW = 11, 12, 13, 14  # distinct from the baselines
 _RNG_TREE_SUBSET = 1000  # + epoch
+SAMPLERS = ("cmaes", "uniform", "turbo", "categorical")
 
 
 @dataclass(frozen=True)
@@ -69,8 +78,15 @@ class LaP3Config:
         svm_max_samples: Cap on SVM training samples per node (None: all, as the authors).
         kmeans_restarts: Restarts of each node's 2-means, best inertia kept (authors: 10, as
             scikit-learn's KMeans).
-        sampler: ``"cmaes"``, ``"uniform"`` or ``"turbo"`` (TuRBO-1 trust regions with a GP,
-            the original LaMCTS's inner solver, appendix table 21; :mod:`lap3.samplers.turbo`).
+        sampler: ``"cmaes"``, ``"uniform"``, ``"turbo"`` (TuRBO-1 trust regions with a GP,
+            the original LaMCTS's inner solver, appendix table 21; :mod:`lap3.samplers.turbo`)
+            or ``"categorical"`` (mutation and crossover of the leaf's best plans, for logits
+            decoded by argmax per row of ``categories``; :mod:`lap3.samplers.categorical`).
+        categories: Choices per position of the ``"categorical"`` sampler.
+        mutation_rate: Positions the ``"categorical"`` sampler changes per candidate on average.
+        mutation_schedule: ``"fixed"``, or ``"lengler"`` (more changes early in the run).
+        crossover: Probability that it crosses the leaf's best with another of its ``parents``.
+        parents: The leaf's best samples it breeds from.
         turbo_batch: Candidates per TuRBO Thompson-sampling batch.
         persist: Keep CMA-ES runs alive across selections and rebuilds (lap3) or restart
             each selection (authors).
@@ -134,6 +150,11 @@ class LaP3Config:
     kmeans_restarts: int = 2
     sampler: str = "cmaes"
     turbo_batch: int = 5
+    categories: int | None = None
+    mutation_rate: float = 2.0
+    mutation_schedule: str = "fixed"
+    crossover: float = 0.5
+    parents: int = 5
     persist: bool = True
     popsize: int | None = None
     top_k: int = 20
@@ -173,7 +194,8 @@ class LaP3Config:
                 raise ValueError(f"{name}: expected an integer >= {low}, got {v!r}")
 
         for name, low in (("n_init", 1), ("leaf_size", 4), ("repartition_every", 1),
-                          ("top_k", 1), ("max_streams", 1), ("turbo_batch", 1), ("max_depth", 1),
+                          ("top_k", 1), ("parents", 1), ("max_streams", 1), ("turbo_batch", 1),
+                          ("max_depth", 1),
                           ("kmeans_restarts", 1), ("tree_max_samples", 16),
                           ("flow_layers", 1), ("flow_hidden", 1), ("flow_steps", 0),
                           ("flow_max_samples", 2)):
@@ -182,7 +204,9 @@ class LaP3Config:
             v = getattr(self, name)
             if not (isinstance(v, int | float) and np.isfinite(v) and v >= 0):
                 raise ValueError(f"{name}: expected a finite number >= 0, got {v!r}")
-        for name in ("sigma_mult", "svm_c"):
+        if not (isinstance(self.crossover, int | float) and 0 <= self.crossover <= 1):
+            raise ValueError(f"crossover: expected a probability in [0, 1], got {self.crossover!r}")
+        for name in ("sigma_mult", "svm_c", "mutation_rate"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and np.isfinite(v) and v > 0):
                 raise ValueError(f"{name}: expected a finite number > 0, got {v!r}")
@@ -190,8 +214,14 @@ class LaP3Config:
             raise ValueError(f"ucb: expected 'sqrt' or 'log', got {self.ucb!r}")
         if self.node_value not in ("max", "mean"):
             raise ValueError(f"node_value: expected 'max' or 'mean', got {self.node_value!r}")
-        if self.sampler not in ("cmaes", "uniform", "turbo"):
-            raise ValueError(f"sampler: expected 'cmaes', 'uniform' or 'turbo', got {self.sampler!r}")
+        for name, allowed in (("sampler", SAMPLERS), ("mutation_schedule", ("fixed", "lengler"))):
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"{name}: expected one of {allowed}, got {getattr(self, name)!r}")
+        if (self.sampler == "categorical") != (self.categories is not None):
+            raise ValueError(f"categories: give it (choices per position) with sampler='categorical' "
+                             f"only; got sampler={self.sampler!r}, categories={self.categories!r}")
+        if self.categories is not None:
+            pos_int("categories", 2)
         if not is_latent_name(self.latent):
             raise ValueError(f"latent: unknown {self.latent!r}; choose from {', '.join(available_latents())}")
         if self.sampling_latent not in ("none", "realnvp"):
@@ -253,6 +283,13 @@ class LaP3(Optimizer):
         elif c.sampler == "turbo":
             self.sampler = TuRBOSampler(sspace, srng, batch=c.turbo_batch,
                                         max_regions=c.max_streams)
+        elif c.sampler == "categorical":
+            assert c.categories is not None
+            if flow:
+                raise ValueError("sampler: 'categorical' searches the logits themselves; it "
+                                 "does not combine with sampling_latent='realnvp'")
+            self.sampler = CategoricalSampler(sspace, srng, c.categories, c.mutation_rate,
+                                              c.crossover, c.parents, schedule=c.mutation_schedule)
         else:
             self.sampler = UniformSampler(sspace, srng)
         self.flow_sampler: FlowSampler | None = None
