@@ -76,9 +76,10 @@ def test_mutation_rate_is_the_mean_number_of_changes():
 def test_seen_sequences_are_not_proposed_again():
     L, k = 2, 2  # four sequences in all
     S = np.array([[0, 0], [0, 1], [1, 0]])
-    s = sampler(L, k, seed=0, mutation_rate=1.5, crossover=0.0)  # one or two changes
-    C, _ = s.propose(ctx(onehot(S, k), [3.0, 1.0, 0.0]), 1)
-    np.testing.assert_array_equal(s.sequences(C), [[1, 1]])  # the one not yet seen
+    for seed in range(20):
+        s = sampler(L, k, seed=seed, mutation_rate=1.5, crossover=0.0)  # one or two changes
+        C, _ = s.propose(ctx(onehot(S, k), [3.0, 1.0, 0.0]), 1)
+        np.testing.assert_array_equal(s.sequences(C), [[1, 1]])  # the one not yet seen
 
 
 def test_ties_in_a_row_still_move_the_argmax():
