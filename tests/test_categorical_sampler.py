@@ -150,3 +150,15 @@ def test_lengler_schedule_changes_more_positions_early():
     assert s.rate() == 2.0
     with pytest.raises(ValueError, match="mutation_schedule"):
         sampler(L, k, schedule="fast")
+
+
+def test_a_planner_gives_the_sampler_its_rows():
+    def evaluate(state, seqs):
+        return -np.abs(np.asarray(seqs)).sum(axis=(1, 2)), None
+
+    p = lap3.Planner("lap3", horizon=5, action_dim=3, evaluate=evaluate, budget=20,
+                     sampler="categorical", n_init=5)
+    assert p.new_optimizer().config.categories == 3  # one row of 3 logits per step
+    with pytest.raises(ValueError, match="action_corr"):
+        lap3.Planner("lap3", horizon=5, action_dim=3, evaluate=evaluate, budget=20,
+                     sampler="categorical", action_corr=0.9)

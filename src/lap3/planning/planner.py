@@ -98,7 +98,8 @@ class Planner:
             batched simulator rolls out blocks on each worker.
         **method_options: Options of the optimiser (e.g. ``cp=2.0`` for LaP3), validated here.
             An optimiser with a ``horizon`` option (iCEM's time-correlated noise) gets the plan's
-            horizon unless it is given.
+            horizon unless it is given; LaP3's ``sampler="categorical"`` gets ``categories=
+            action_dim`` (each step's row of logits, decoded by argmax).
 
     Attributes:
         last_result: The :class:`scipy.optimize.OptimizeResult` of the latest plan (returns in
@@ -140,6 +141,12 @@ class Planner:
         if "horizon" in {f.name for f in dataclasses.fields(klass.Config)}:
             # Methods whose noise runs along time (iCEM) read the plan as (H, A) steps.
             method_options.setdefault("horizon", self.horizon)
+        if method_options.get("sampler") == "categorical":
+            # The categorical sampler breeds argmax rows: a plan's rows are its steps' choices.
+            method_options.setdefault("categories", self.action_dim)
+            if action_corr:
+                raise ValueError("action_corr: the categorical sampler changes rows of the plan "
+                                 "itself; it needs action_corr=0")
         make_config(klass, method_options)  # fail early on bad options
         self.basis = AR1Actions(self.horizon, self.action_dim, action_corr)
         self.method = method
