@@ -42,6 +42,7 @@ from lap3.samplers import (
     TuRBOSampler,
     UniformSampler,
 )
+from lap3.samplers.categorical import SCHEDULES
 from lap3.samplers.cmaes import WARM_STARTS
 from lap3.space import FloatArray
 
@@ -83,8 +84,8 @@ class LaP3Config:
             or ``"categorical"`` (mutation and crossover of the leaf's best plans, for logits
             decoded by argmax per row of ``categories``; :mod:`lap3.samplers.categorical`).
         categories: Choices per position of the ``"categorical"`` sampler.
-        mutation_rate: Positions the ``"categorical"`` sampler changes per candidate on average.
-        mutation_schedule: ``"fixed"``, or ``"lengler"`` (more changes early in the run).
+        mutation_rate: Positions the ``"categorical"`` sampler changes per candidate on average;
+            ``mutation_schedule="lengler"`` raises it early in the run (or ``"fixed"``).
         crossover: Probability that it crosses the leaf's best with another of its ``parents``.
         parents: The leaf's best samples it breeds from.
         turbo_batch: Candidates per TuRBO Thompson-sampling batch.
@@ -214,7 +215,7 @@ class LaP3Config:
             raise ValueError(f"ucb: expected 'sqrt' or 'log', got {self.ucb!r}")
         if self.node_value not in ("max", "mean"):
             raise ValueError(f"node_value: expected 'max' or 'mean', got {self.node_value!r}")
-        for name, allowed in (("sampler", SAMPLERS), ("mutation_schedule", ("fixed", "lengler"))):
+        for name, allowed in (("sampler", SAMPLERS), ("mutation_schedule", SCHEDULES)):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"{name}: expected one of {allowed}, got {getattr(self, name)!r}")
         if (self.sampler == "categorical") != (self.categories is not None):
