@@ -8,7 +8,8 @@
 
 Every trial runs 50 pass sequences of 45 passes on one program with one method (seed = the
 method's seed: the environment is deterministic) and keeps the best; its executed instruction
-count under callgrind (docs/tasks.md §10) is the trial's result. -O0 and -O3 are one row each.
+count under callgrind (docs/tasks.md §10) is the trial's result. -O0, -O3 and -O3 without its
+vectorisers (``o3nv``) are one row each.
 Records are appended to a JSON-lines file as they finish, so an interrupted run resumes;
 evaluations are cached on disk by sequence (``LAP3_COMPILER_CACHE``), which changes no result.
 """
@@ -32,7 +33,7 @@ from lap3.envs.compiler.environment import HELD_OUT, PROGRAMS  # noqa: E402
 
 BUDGET = 50
 TABLES = {
-    "8": ("o0", "o3", "random", "cmaes", "opentuner", "nevergrad", "lap3", "lap3-rec"),
+    "8": ("o0", "o3", "o3nv", "random", "cmaes", "opentuner", "nevergrad", "lap3", "lap3-rec"),
     "14": ("lap3", "lap3-mean"),
     "18": ("lap3", "lap3-nolatent"),
 }
@@ -102,9 +103,9 @@ def one(program: str, label: str, seed: int, budget: int = BUDGET) -> dict[str, 
     from lap3.tasks.compiler import CompilerObjective
 
     t0 = time.perf_counter()
-    if label in ("o0", "o3"):
+    if label in ("o0", "o3", "o3nv"):
         task = CompilerObjective(program)
-        ev = task.env.o0 if label == "o0" else task.env.o3
+        ev = {"o0": task.env.o0, "o3": task.env.o3}.get(label) or task.env.o3_novec
         return {"program": program, "method": label, "seed": seed, "budget": 0,
                 "instructions": ev.cost, "ir_instructions": ev.ir_instructions,
                 "ratio_o3": ev.cost / task.env.o3.cost, "ok": ev.ok, "wall": time.perf_counter() - t0,
@@ -126,11 +127,15 @@ def table(rows: list[dict[str, Any]], methods: list[str], programs: list[str]) -
     print("\nexecuted instructions (mean ± s.e. over seeds; -O0/-O3 deterministic); "
           f"{BUDGET} sequences of 45 passes per trial")
     print(f"{'method':16s}" + "".join(f"{p:>20s}" for p in programs)
-          + f"{'mean x O3':>11s}{'<= O3':>7s}{'s/trial':>9s}")
-    o3 = {p: next((r["instructions"] for r in rows if r["program"] == p and r["method"] == "o3"), None)
-          for p in programs}
+          + f"{'mean x O3':>11s}{'<= O3':>7s}{'<= O3nv':>9s}{'s/trial':>9s}")
+
+    def ref(label: str) -> dict[str, float | None]:
+        return {p: next((r["instructions"] for r in rows if r["program"] == p and r["method"] == label),
+                        None) for p in programs}
+
+    o3, o3nv = ref("o3"), ref("o3nv")
     for m in methods:
-        cells, ratios, wins, walls = [], [], 0, []
+        cells, ratios, wins, wins_nv, walls = [], [], 0, 0, []
         for p in programs:
             rs = [r for r in rows if r["program"] == p and r["method"] == m]
             if not rs:
@@ -143,9 +148,12 @@ def table(rows: list[dict[str, Any]], methods: list[str], programs: list[str]) -
             if o3[p]:
                 ratios.append(v.mean() / o3[p])
                 wins += v.mean() <= o3[p]
-        n_ok = len(ratios)
+            nv = o3nv[p]
+            wins_nv += nv is not None and v.mean() <= nv
+        n_ok, n_nv = len(ratios), sum(o3nv[p] is not None for p in programs)
         print(f"{m:16s}" + "".join(cells)
               + (f"{np.mean(ratios):11.4f}{wins:4d}/{n_ok}" if ratios else f"{'—':>11s}{'':7s}")
+              + (f"{wins_nv:6d}/{n_nv}" if n_nv else f"{'—':>9s}")
               + f"{np.median(walls):9.1f}")
     print("n = " + ", ".join(f"{m}: {sum(r['method'] == m for r in rows)}" for m in methods))
     paper = {m: np.mean([a / b for a, b in zip(v, PAPER_TABLE8["o3"], strict=True)])
@@ -203,14 +211,15 @@ def main() -> None:
     else:
         programs = args.programs.split(",")
         methods = args.methods.split(",") if args.methods else list(TABLES[args.table])
+    refs = ("o0", "o3", "o3nv")  # deterministic reference rows: one each (seed 0)
     for m in methods:
-        if m not in ("o0", "o3"):
+        if m not in refs:
             method_options(m)  # fail early on a bad label
     out = Path(args.out)
     rows = load_rows(out)
     have = {(r["program"], r["method"], r["seed"]) for r in rows}
     jobs = [(p, m, s) for s in range(args.seeds) for p in programs for m in methods
-            if (p, m, s if m not in ("o0", "o3") else 0) not in have and (m not in ("o0", "o3") or s == 0)]
+            if (p, m, s if m not in refs else 0) not in have and (m not in refs or s == 0)]
     if not args.report:
         rows += run_missing(one, jobs, out, args.workers)
     table([r for r in rows if r["seed"] < args.seeds], methods, programs)

@@ -14,7 +14,15 @@ import pytest
 from lap3.envs.compiler import features as F
 from lap3.envs.compiler import toolchain as tc
 from lap3.envs.compiler.environment import FAIL_FACTOR, PROGRAMS, CompilerEnv, program_source
-from lap3.envs.compiler.passes import N_PASSES, PASSES, TRAJECTORY_LENGTH, flags, parse_flags, pipeline
+from lap3.envs.compiler.passes import (
+    N_PASSES,
+    PASSES,
+    TRAJECTORY_LENGTH,
+    flags,
+    parse_flags,
+    pipeline,
+    without_passes,
+)
 from lap3.tasks.compiler import CompilerObjective
 from lap3.tasks.registry import make_task
 
@@ -77,6 +85,28 @@ def test_pass_list_is_autophase_and_every_pass_runs(envs: dict[str, CompilerEnv]
         pipeline([46])
     with pytest.raises(ValueError, match="unknown pass"):
         parse_flags("-mem2reg -vectorize-everything")
+
+
+def test_without_passes_on_hand_written_pipelines() -> None:
+    text = ("function<eager-inv>(sroa<modify-cfg>,loop-vectorize<no-interleave-forced-only;>,"
+            "instcombine),slp-vectorizer,function(vector-combine),cgscc(inline),BitcodeWriterPass")
+    want = "function<eager-inv>(sroa<modify-cfg>,instcombine),function(),cgscc(inline)"
+    assert without_passes(text) == want
+    assert without_passes("a,b", names=("a",)) == "b"
+    assert without_passes("function(x,a),a", names=("a",)) == "function(x)"
+    with pytest.raises(ValueError, match="unbalanced"):
+        without_passes("function(a")
+
+
+def test_o3_without_vectorisers_is_valid_and_slower_on_matmul(envs: dict[str, CompilerEnv]) -> None:
+    env = envs["matmul"]
+    nv = env.o3_novec
+    assert nv.ok, nv.reason
+    # matmul's inner loop is vectorised by -O3: without the vectorisers it executes more
+    # instructions; qsort has nothing to vectorise, so both pipelines give the same count
+    assert nv.cost > 1.2 * env.o3.cost
+    assert envs["qsort"].o3_novec.cost == envs["qsort"].o3.cost
+    assert env.o3_novec is nv  # evaluated once
 
 
 @pytest.mark.parametrize("program", PROGRAMS)

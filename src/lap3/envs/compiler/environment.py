@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 
 from lap3.envs.compiler.features import ir_counts
-from lap3.envs.compiler.passes import O3_PIPELINE, pipeline
+from lap3.envs.compiler.passes import O3_PIPELINE, pipeline, without_passes
 from lap3.envs.compiler.toolchain import Toolchain, find_toolchain
 from lap3.space import FloatArray
 
@@ -167,6 +167,22 @@ class CompilerEnv:
         self._o0_cost = o0.cost
         self.o0 = o0
         self.o3 = self.evaluate_pipeline(O3_PIPELINE)
+        self._o3_novec: Evaluation | None = None
+
+    @property
+    def o3_novec(self) -> Evaluation:
+        """-O3 without its vectorisers (:func:`~lap3.envs.compiler.passes.without_passes` of
+        the pipeline ``opt`` prints for ``default<O3>``), evaluated on first use: the reference
+        closest to the paper's HLS target, which gains nothing from vectorising."""
+        if self._o3_novec is None:
+            out = subprocess.run([self.tools.opt, "-passes=" + O3_PIPELINE, "-print-pipeline-passes",
+                                  "-disable-output", str(self._bc)], capture_output=True, text=True,
+                                 timeout=self.timeout_s, check=False)
+            if out.returncode != 0 or not out.stdout.strip():
+                raise RuntimeError(f"compiler task {self.program}: opt did not print the -O3 pipeline: "
+                                   f"{out.stderr.strip()[:200]}")
+            self._o3_novec = self.evaluate_pipeline(without_passes(out.stdout.strip()))
+        return self._o3_novec
 
     def __del__(self) -> None:
         shutil.rmtree(getattr(self, "_work", ""), ignore_errors=True)

@@ -95,6 +95,44 @@ TRAJECTORY_LENGTH = 45
 """Passes per trajectory (appendix H.2)."""
 O3_PIPELINE = "default<O3>"
 """The -O3 baseline: LLVM's own O3 pipeline on the same IR."""
+VECTORISERS = ("loop-vectorize", "slp-vectorizer", "vector-combine", "load-store-vectorizer")
+"""-O3's vectorising passes, none of which is among the 46 actions."""
+
+
+def without_passes(printed: str, names: Sequence[str] = VECTORISERS) -> str:
+    """A pipeline printed by ``opt -print-pipeline-passes`` without the named passes (with or
+    without ``<params>``) and without the writer pass that printing appends: -O3 minus its
+    vectorisers, the nearest software analogue of the paper's HLS target, which does not
+    vectorise (docs/tasks.md §10).
+
+    Raises:
+        ValueError: when the text is not a printed pipeline (unbalanced parentheses).
+    """
+    if printed.count("(") != printed.count(")"):
+        raise ValueError(f"not a printed opt pipeline: unbalanced parentheses in {printed[:80]!r}")
+    drop = set(names) | {"BitcodeWriterPass", "PrintModulePass"}
+    out: list[str] = []  # characters of the result, element by element
+    i, n = 0, len(printed)
+    while i < n:
+        j = i  # one element: a name, its <params>, up to the next ',', '(' or ')' at depth 0
+        depth = 0
+        while j < n and (depth > 0 or printed[j] not in ",()"):
+            depth += {"<": 1, ">": -1}.get(printed[j], 0)
+            j += 1
+        name = printed[i:j].strip()
+        base = name.split("<", 1)[0]
+        sep = printed[j] if j < n else ""
+        if base in drop and sep != "(":
+            if out and out[-1] == "," and sep != ",":
+                out.pop()  # "a,x)" -> "a)"
+            i = j + 1 if sep == "," else j
+            continue
+        out.append(name)
+        if sep:
+            out.append(sep)
+        i = j + 1
+    text = "".join(out)
+    return text[:-1] if text.endswith(",") else text
 
 
 def pipeline(actions: Sequence[int]) -> str:
