@@ -25,12 +25,12 @@ from typing import Any
 
 import numpy as np
 
-from lap3._checks import check_config_fields
 from lap3.base import IntArray, Optimizer
-from lap3.latents import LatentMap, available_latents, is_latent_name, make_latent
+from lap3.latents import LatentMap, make_latent
 from lap3.latents.realnvp import RealNVP
+from lap3.optimizers.lap3_checks import check_lap3_config
 from lap3.partition.split import SplitConfig
-from lap3.partition.tree import SPLIT_POLICIES, Node, PartitionTree
+from lap3.partition.tree import Node, PartitionTree
 from lap3.partition.ucb import select_leaf
 from lap3.partition.view import PartitionView
 from lap3.samplers import (
@@ -42,14 +42,11 @@ from lap3.samplers import (
     TuRBOSampler,
     UniformSampler,
 )
-from lap3.samplers.categorical import SCHEDULES
-from lap3.samplers.cmaes import WARM_STARTS
 from lap3.space import FloatArray
 
 # Child-stream keys (see Optimizer.child_rng).
 _RNG_SELECT, _RNG_SAMPLER, _RNG_INIT, _RNG_FLOW = 11, 12, 13, 14  # distinct from the baselines
 _RNG_TREE_SUBSET = 1000  # + epoch
-SAMPLERS = ("cmaes", "uniform", "turbo", "categorical")
 
 
 @dataclass(frozen=True)
@@ -188,65 +185,7 @@ class LaP3Config:
         return cls(**{**lap3_options(name, family, task), **overrides})
 
     def __post_init__(self) -> None:
-        check_config_fields(self)  # types; numpy scalars -> Python
-        def pos_int(name: str, low: int = 1) -> None:
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < low:
-                raise ValueError(f"{name}: expected an integer >= {low}, got {v!r}")
-
-        for name, low in (("n_init", 1), ("leaf_size", 4), ("repartition_every", 1),
-                          ("top_k", 1), ("parents", 1), ("max_streams", 1), ("turbo_batch", 1),
-                          ("max_depth", 1),
-                          ("kmeans_restarts", 1), ("tree_max_samples", 16),
-                          ("flow_layers", 1), ("flow_hidden", 1), ("flow_steps", 0),
-                          ("flow_max_samples", 2)):
-            pos_int(name, low)
-        for name in ("cp", "repartition_growth", "sigma_min", "value_weight"):
-            v = getattr(self, name)
-            if not (isinstance(v, int | float) and np.isfinite(v) and v >= 0):
-                raise ValueError(f"{name}: expected a finite number >= 0, got {v!r}")
-        if not (isinstance(self.crossover, int | float) and 0 <= self.crossover <= 1):
-            raise ValueError(f"crossover: expected a probability in [0, 1], got {self.crossover!r}")
-        for name in ("sigma_mult", "svm_c", "mutation_rate"):
-            v = getattr(self, name)
-            if not (isinstance(v, int | float) and np.isfinite(v) and v > 0):
-                raise ValueError(f"{name}: expected a finite number > 0, got {v!r}")
-        if self.ucb not in ("sqrt", "log"):
-            raise ValueError(f"ucb: expected 'sqrt' or 'log', got {self.ucb!r}")
-        if self.node_value not in ("max", "mean"):
-            raise ValueError(f"node_value: expected 'max' or 'mean', got {self.node_value!r}")
-        for name, allowed in (("sampler", SAMPLERS), ("mutation_schedule", SCHEDULES)):
-            if getattr(self, name) not in allowed:
-                raise ValueError(f"{name}: expected one of {allowed}, got {getattr(self, name)!r}")
-        if (self.sampler == "categorical") != (self.categories is not None):
-            raise ValueError(f"categories: give it (choices per position) with sampler='categorical' "
-                             f"only; got sampler={self.sampler!r}, categories={self.categories!r}")
-        if self.categories is not None:
-            pos_int("categories", 2)
-        if not is_latent_name(self.latent):
-            raise ValueError(f"latent: unknown {self.latent!r}; choose from {', '.join(available_latents())}")
-        if self.sampling_latent not in ("none", "realnvp"):
-            raise ValueError("sampling_latent: expected 'none' or 'realnvp', got "
-                             f"{self.sampling_latent!r}")
-        if self.popsize is not None:
-            pos_int("popsize", 2)
-        if self.svm_max_samples is not None:
-            pos_int("svm_max_samples", 8)
-        if self.warm_start not in WARM_STARTS:
-            raise ValueError(f"warm_start: expected one of {', '.join(map(repr, WARM_STARTS))}, got "
-                             f"{self.warm_start!r}")
-        if self.max_leaves is not None:
-            pos_int("max_leaves", 1)
-        if self.split_policy not in SPLIT_POLICIES:
-            raise ValueError(f"split_policy: expected one of {', '.join(SPLIT_POLICIES)}, got "
-                             f"{self.split_policy!r}")
-        if self.split_policy != "breadth" and self.max_leaves is None:
-            raise ValueError(f"split_policy: {self.split_policy!r} needs max_leaves (without a "
-                             "leaf budget every qualifying node is split, in any order)")
-        if self.batch not in ("leaf", "ucb"):
-            raise ValueError(f"batch: expected 'leaf' or 'ucb', got {self.batch!r}")
-        if self.restrict_to_region and self.sampler == "cmaes" and self.persist:
-            raise ValueError("restrict_to_region: needs persist=False with the cmaes sampler")
+        check_lap3_config(self)  # types (numpy scalars -> Python), ranges and names
 
 
 class LaP3(Optimizer):
