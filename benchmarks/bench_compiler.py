@@ -42,7 +42,7 @@ TABLES = {
 pick today; ``-1p1``: its DiscreteOnePlusOne, the worst on the held-out crc32); ``lap3-rec``
 is lap3's recommended preset (values normalised, Cp 0.5, 2 candidates per ask). More LaP3
 modifiers: ``-cat`` the categorical inner sampler, ``-leng`` its Lengler schedule, ``-mr<x>`` its
-mutation rate, ``-xo<p>`` its crossover probability, ``-ni<n>`` n_init, ``-cp<c>``, ``-smin<x>``
+mutation rate, ``-xo<p>`` its crossover probability, ``-sh<p>`` its shift probability, ``-ni<n>`` n_init, ``-cp<c>``, ``-smin<x>``
 (sigma_min), ``-mean``, ``-nolatent``, ``-batch2``."""
 CPS = (0.5, 1.0, 2.0, 4.0)
 """Cp values tried on the held-out program (appendix H.2 leaves Cp open)."""
@@ -85,6 +85,8 @@ def method_options(label: str) -> tuple[str, dict[str, Any], str, int]:
             opts["mutation_rate"] = float(m[2:])
         elif base == "lap3" and m.startswith("xo") and m[2:].replace(".", "").isdigit():
             opts["crossover"] = float(m[2:])
+        elif base == "lap3" and m.startswith("sh") and m[2:].replace(".", "").isdigit():
+            opts["shift"] = float(m[2:])
         elif base == "lap3" and m.startswith("ni") and m[2:].isdigit():
             opts["n_init"] = int(m[2:])
         elif base == "lap3" and m == "batch2":

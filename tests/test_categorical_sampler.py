@@ -97,6 +97,8 @@ def test_config_checks_categories():
         LaP3Config(categories=4)
     with pytest.raises(ValueError, match="crossover"):
         LaP3Config(sampler="categorical", categories=4, crossover=1.5)
+    with pytest.raises(ValueError, match="shift"):
+        LaP3Config(sampler="categorical", categories=4, shift=-0.1)
     with pytest.raises(ValueError, match="categories"):
         lap3.minimize(lambda x: float(np.sum(x**2)), (-1, 1), 10, dim=10, method="lap3",
                       sampler="categorical", categories=4)
@@ -162,3 +164,41 @@ def test_a_planner_gives_the_sampler_its_rows():
     with pytest.raises(ValueError, match="action_corr"):
         lap3.Planner("lap3", horizon=5, action_dim=3, evaluate=evaluate, budget=20,
                      sampler="categorical", action_corr=0.9)
+
+
+def test_shift_moves_one_row_and_the_rows_between_by_one():
+    L, k = 6, 7
+    s = sampler(L, k)
+    for src, dst, want in ((1, 4, [0, 2, 3, 4, 1, 5]), (4, 1, [0, 4, 1, 2, 3, 5]),
+                           (0, 5, [1, 2, 3, 4, 5, 0]), (5, 0, [5, 0, 1, 2, 3, 4])):
+        seq = np.arange(L)
+        x = onehot([seq], k, scale=2.0)[0] + np.repeat(np.arange(L), k) * 0.01  # rows told apart
+        rows_before = x.reshape(L, k).copy()
+        s.shift_rows(x, seq, src, dst)
+        assert seq.tolist() == want
+        np.testing.assert_array_equal(x.reshape(L, k), rows_before[want])  # logits move with it
+
+
+def test_shift_probability_one_gives_only_shifts_of_the_leaf_best():
+    L, k = 8, 5
+    rng = np.random.default_rng(4)
+    X = rng.normal(size=(4, L * k))
+    S = X.reshape(4, L, k).argmax(axis=2)
+    s = sampler(L, k, seed=2, mutation_rate=1.0, crossover=0.0, shift=1.0)
+    C, _ = s.propose(ctx(X, [0.0, 3.0, 1.0, 2.0]), 40)
+    best = S[1]
+    shifts = set()  # every sequence one shift of the leaf's best can give, by brute force
+    for a in range(L):
+        for b in range(L):
+            if a != b:
+                order = list(range(L))
+                order.insert(b, order.pop(a))
+                shifts.add(tuple(best[order]))
+    got = s.sequences(C)
+    assert all(tuple(g) in shifts for g in got)
+    # repeats are redrawn: 40 candidates reach every one of the (here 27) distinct shifts
+    assert len(shifts) < 40 and {tuple(g) for g in got} == shifts
+    # rows keep their logits: each candidate's rows are the parent's rows, reordered
+    P = X[1].reshape(L, k)
+    for c in C.reshape(40, L, k):
+        assert sorted(map(tuple, c)) == sorted(map(tuple, P))

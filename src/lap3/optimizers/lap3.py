@@ -84,6 +84,8 @@ class LaP3Config:
         mutation_rate: Positions the ``"categorical"`` sampler changes per candidate on average;
             ``mutation_schedule="lengler"`` raises it early in the run (or ``"fixed"``).
         crossover: Probability that it crosses the leaf's best with another of its ``parents``.
+        shift: Probability that its first change moves one position to another (the rows between
+            move by one) instead of substituting a choice: for ordering problems.
         parents: The leaf's best samples it breeds from.
         turbo_batch: Candidates per TuRBO Thompson-sampling batch.
         persist: Keep CMA-ES runs alive across selections and rebuilds (lap3) or restart
@@ -152,6 +154,7 @@ class LaP3Config:
     mutation_rate: float = 2.0
     mutation_schedule: str = "fixed"
     crossover: float = 0.5
+    shift: float = 0.0
     parents: int = 5
     persist: bool = True
     popsize: int | None = None
@@ -229,7 +232,8 @@ class LaP3(Optimizer):
                 raise ValueError("sampler: 'categorical' searches the logits themselves; it "
                                  "does not combine with sampling_latent='realnvp'")
             self.sampler = CategoricalSampler(sspace, srng, c.categories, c.mutation_rate,
-                                              c.crossover, c.parents, schedule=c.mutation_schedule)
+                                              c.crossover, c.parents, schedule=c.mutation_schedule,
+                                              shift=c.shift)
         else:
             self.sampler = UniformSampler(sspace, srng)
         self.flow_sampler: FlowSampler | None = None

@@ -12,6 +12,11 @@ values and swaps the old and the new choice's entries, so a candidate stays a dr
 prior row by row. Candidates equal to
 a sequence the sampler has seen are redrawn (a deterministic objective would waste a query).
 
+With probability ``shift`` the candidate's first change is a shift instead: one position's row
+is taken out and put in at another position, and the rows between move up or down by one. For an
+ordering problem (compiler passes, where a pass only helps after another has run) this moves a
+choice earlier or later without changing the others, which substitutions cannot do.
+
 ``schedule="lengler"`` raises the rate early in the run: ``max(mutation_rate, length * 1.54468 *
 ln(n) / n)`` positions for the n-th sequence seen (Lengler's schedule for the (1+1) EA, the
 mutation of nevergrad's DiscreteLenglerOnePlusOne), from nearly random plans to local moves.
@@ -40,6 +45,7 @@ class CategoricalSampler:
         categories: Choices per position (logits per row).
         mutation_rate: Expected positions changed per candidate (>= 1: one always is).
         crossover: Probability of crossing the leaf's best with another of its ``top_k`` best.
+        shift: Probability that the first change is a shift (see the module docstring).
         top_k: The leaf's best samples that take part.
         tries: Redraws of a candidate that repeats a seen sequence.
         schedule: ``"fixed"`` or ``"lengler"`` (see the module docstring).
@@ -47,7 +53,7 @@ class CategoricalSampler:
 
     def __init__(self, space: Space, rng: np.random.Generator, categories: int,
                  mutation_rate: float = 2.0, crossover: float = 0.5, top_k: int = 5,
-                 tries: int = 32, schedule: str = "fixed") -> None:
+                 tries: int = 32, schedule: str = "fixed", shift: float = 0.0) -> None:
         if categories < 2 or space.dim % categories:
             raise ValueError(f"categories: the plan's {space.dim} logits are not rows of "
                              f"{categories} choices (need a divisor of {space.dim}, >= 2)")
@@ -57,6 +63,7 @@ class CategoricalSampler:
         self.length = space.dim // self.k
         self.mutation_rate = min(max(float(mutation_rate), 1.0), float(self.length))
         self.crossover = float(crossover)
+        self.shift = float(shift)
         self.top_k = int(top_k)
         self.tries = int(tries)
         if schedule not in SCHEDULES:
@@ -79,14 +86,27 @@ class CategoricalSampler:
             r = max(r, self.length * LENGLER_ALPHA * np.log(n) / n)
         return float(min(r, self.length))
 
+    def shift_rows(self, x: FloatArray, seq: NDArray[np.intp], src: int, dst: int) -> None:
+        """Move row ``src`` of (x, seq) to position ``dst`` in place; the rows between move by one."""
+        rows = x.reshape(self.length, self.k)
+        order = np.delete(np.arange(self.length), src)
+        order = np.insert(order, dst, src)
+        rows[:] = rows[order]
+        seq[:] = seq[order]
+
     def _mutate(self, x: FloatArray, seq: NDArray[np.intp]) -> None:
-        """Change one uniformly chosen position of (x, seq) in place, and each other position
-        with probability (mutation_rate - 1) / (length - 1): mutation_rate changes on average."""
+        """Change one uniformly chosen position of (x, seq) in place, or with probability
+        ``shift`` move one to another position, and change each other position with probability
+        (mutation_rate - 1) / (length - 1): mutation_rate changes on average."""
         first = int(self.rng.integers(self.length))
         rate = self.rate()
         extra = (rate - 1.0) / (self.length - 1) if self.length > 1 else 0.0
         more = self.rng.random(self.length) < extra
-        more[first] = True
+        if self.shift > 0 and self.length > 1 and self.rng.random() < self.shift:
+            dst = int(self.rng.integers(self.length - 1))
+            self.shift_rows(x, seq, first, dst + (dst >= first))
+        else:
+            more[first] = True
         pos = np.flatnonzero(more)
         rows = x.reshape(self.length, self.k)
         for t in pos:
