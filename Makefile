@@ -16,6 +16,10 @@ export MKL_NUM_THREADS := 1
 
 .PHONY: demo demo-synthetic test lint bench bench-nav bench-minigrid toolchain clean
 
+# Installed without their pinned (old) dependencies: the MOSES data of the molecule task, and
+# GuacaMol, the tests' reference for the molecule objectives (its scoring runs on RDKit alone).
+NODEPS := molsets==0.3.1 guacamol==0.5.5
+
 # The compiler task's programs (docs/tasks.md §9); installed only when one is missing.
 TOOLS := clang-19 opt-19 llc-19 valgrind
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
@@ -24,6 +28,7 @@ $(BIN)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q -e ".[dev,plots]"
+	$(BIN)/python -m pip install -q --no-deps $(NODEPS)
 	touch $@
 
 $(BIN)/.installed-bench: $(BIN)/.installed

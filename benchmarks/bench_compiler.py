@@ -42,8 +42,8 @@ TABLES = {
 pick today; ``-1p1``: its DiscreteOnePlusOne, the worst on the held-out crc32); ``lap3-rec``
 is lap3's recommended preset (values normalised, Cp 0.5, 2 candidates per ask). More LaP3
 modifiers: ``-cat`` the categorical inner sampler, ``-leng`` its Lengler schedule, ``-mr<x>`` its
-mutation rate, ``-xo<p>`` its crossover probability, ``-sh<p>`` its shift probability, ``-ni<n>`` n_init, ``-cp<c>``, ``-smin<x>``
-(sigma_min), ``-mean``, ``-nolatent``, ``-batch2``."""
+mutation rate, ``-xo<p>`` its crossover probability, ``-sh<p>`` its shift probability, ``-ni<n>``
+n_init, ``-cp<c>``, ``-smin<x>`` (sigma_min), ``-mean``, ``-nolatent``, ``-batch2``."""
 CPS = (0.5, 1.0, 2.0, 4.0)
 """Cp values tried on the held-out program (appendix H.2 leaves Cp open)."""
 PAPER_TABLE8 = {
