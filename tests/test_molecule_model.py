@@ -85,3 +85,18 @@ def test_numpy_decoder_matches_torch_and_is_deterministic(tiny: tuple[object, Pa
 def test_missing_weights_name_the_file(tmp_path: Path) -> None:
     with pytest.raises(FileNotFoundError, match="nothing.npz"):
         Decoder.load(tmp_path / "nothing.npz")
+
+
+def test_latent_task_scores_the_decoded_molecules(tiny: tuple[object, Path]) -> None:
+    from lap3.molecules.objectives import score
+    from lap3.tasks.molecules import MoleculeObjective
+
+    path = tiny[1]
+    task = MoleculeObjective("qed", weights=str(path))
+    assert task.space.dim == 32 and task.default_budget == 1000
+    X = np.random.default_rng(2).standard_normal((8, 32))
+    values, feats = task(X)
+    np.testing.assert_allclose(values, score(Decoder.load(path).smiles(X), "qed"))
+    assert feats is None and task.partition_latent == "x"
+    with pytest.raises(FileNotFoundError, match="missing"):
+        MoleculeObjective("qed", weights=str(path.with_name("other.npz")))

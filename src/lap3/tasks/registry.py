@@ -60,6 +60,8 @@ TASK_FAMILIES: dict[str, TaskFamily] = {
                            extra="minigrid"),
     "compiler": TaskFamily(_lazy("lap3.tasks.compiler:compiler_task_names"),
                            _lazy("lap3.tasks.compiler:make_compiler_task")),
+    "molecules": TaskFamily(_lazy("lap3.tasks.molecules:molecule_task_names"),
+                            _lazy("lap3.tasks.molecules:make_molecule_task"), extra="molecules"),
 }
 
 
@@ -78,6 +80,8 @@ _EXTRA_OF_MODULE: dict[str, str] = {
     "gymnasium": "minigrid",
     "matplotlib": "plots",
     "torch": "rl",
+    "rdkit": "molecules",
+    "selfies": "molecules",
     "stable_baselines3": "rl",
     "dask": "dask",
     "distributed": "dask",
