@@ -72,3 +72,18 @@ def test_a_planning_run_reports_its_molecule_and_draws_it(tmp_path: Path) -> Non
     out = task.plot(ep.x, tmp_path / "best.png")
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert task.save_plan(ep.x, tmp_path / "best.smi").read_text().strip() == best
+
+
+def test_cli_plan_draws_and_lists_the_best_distinct_molecules(tmp_path: Path,
+                                                              capsys: pytest.CaptureFixture[str]) -> None:
+    from lap3.cli import main
+
+    png, smi = tmp_path / "top.png", tmp_path / "top.smi"
+    assert main(["plan", "mol-qed-strings", "--method", "random", "--budget", "40", "--out", str(png)]) == 0
+    assert png.read_bytes()[:4] == b"\x89PNG" and "wrote" in capsys.readouterr().out
+    assert main(["plan", "mol-qed-strings", "--method", "random", "--budget", "40", "--out", str(smi)]) == 0
+    lines = [ln.split() for ln in smi.read_text().splitlines()]
+    assert 1 <= len(lines) <= 12 and len({s for s, _ in lines}) == len(lines)  # distinct
+    vals = [float(v) for _, v in lines]
+    assert vals == sorted(vals, reverse=True)
+    np.testing.assert_allclose(vals, score([s for s, _ in lines], "qed"), rtol=1e-5)

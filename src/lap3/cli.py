@@ -333,8 +333,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--option", type=parse_option, action="append", metavar="KEY=VALUE",
                    help="method option overriding the preset, repeatable")
     p.add_argument("--out", default=None, metavar="FILE",
-                   help="draw the executed path here (PNG), or write a compiler task's pass "
-                        "sequence (text)")
+                   help="draw the executed path here (PNG), write a compiler task's pass "
+                        "sequence (text), or a molecule task's best molecules (PNG grid, or "
+                        "SMILES text)")
     _progress_arg(p)
     p.set_defaults(func=cmd_plan)
 
@@ -432,7 +433,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         family = task_family_name(args.task)
     except ValueError as exc:
         raise UsageError(str(exc)) from exc
-    check_output("--out", args.out, picture=family != "compiler")
+    check_output("--out", args.out, picture=family not in ("compiler", "molecules"))
     try:
         if family == "synthetic":
             raise ValueError(f"{args.task} is not a planning task; use `lap3 minimize {args.task}`")
@@ -474,7 +475,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
     describe = getattr(task, "describe", None)
     if describe is not None:
         print(describe(ep.x))
-    if args.out and hasattr(task, "save_plan"):
+    if args.out and hasattr(task, "save_episode"):  # e.g. molecules: the run's best ones
+        print(f"wrote {task.save_episode(ep, args.out)}")
+    elif args.out and hasattr(task, "save_plan"):
         print(f"wrote {task.save_plan(ep.x, args.out)}")
     elif args.out:
         ok = "success" if out["success"] else "failure"

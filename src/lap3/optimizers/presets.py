@@ -22,13 +22,13 @@ from dataclasses import dataclass, field
 from typing import Any
 
 PRESETS = ("paper", "recommended")
-FAMILIES = ("synthetic", "nav", "nav-policy", "minigrid", "compiler")
+FAMILIES = ("synthetic", "nav", "nav-policy", "minigrid", "compiler", "molecules")
 
 PAPER_CP = {"MazeS3": 2.0, "FourRooms": 2.0, "SelectObj": 4.0}
 """The authors' Cp per navigation task (appendix F.5: 2, and 4 for SelectObj)."""
 PAPER_CP_DEFAULT = 2.0
 """The authors' Cp on MiniGrid (and on the navigation tasks but SelectObj)."""
-SIGMA_INIT = {"nav": 8.0, "minigrid": 1.0, "nav-policy": 1.0, "compiler": 1.0}
+SIGMA_INIT = {"nav": 8.0, "minigrid": 1.0, "nav-policy": 1.0, "compiler": 1.0, "molecules": 1.0}
 """The initial spread of the population methods per family (the authors' sigma_init)."""
 PAPER_RS_SIGMA = 1.0
 """The authors' random shooting on the navigation tasks: every action from N(0, 1) (their
@@ -69,6 +69,9 @@ COMPILER_LAP3: dict[str, Any] = dict(n_init=5, repartition_every=10, cp=1.0)
 """On the compiler task (appendix H.2): 5 initial samples of the 50 (the paper's), a rebuild
 every 10 evaluations (the paper does not say; with 50 it would never rebuild) and Cp chosen on
 the held-out program (docs/tasks.md §10; the returns are fractions of the -O0 count)."""
+
+MOLECULE_CP = 0.5
+"""The paper's Cp on the molecule tasks (appendix H.3)."""
 
 PAPER_PLANNER: dict[str, Any] = {"batch_size": 1}
 """The paper's LaP3 plans with one candidate per selection and evaluation (authors' code)."""
@@ -129,6 +132,9 @@ def lap3_options(name: str, family: str = "synthetic", task: str | None = None) 
         return {**PAPER_LAP3, "cp": 1.0} if name == "paper" else {}
     if name == "recommended" and family == "nav":
         return {**RECOMMENDED_PLANNING_LAP3, "latent": "features"}
+    if family == "molecules":
+        base = PAPER_LAP3 if name == "paper" else RECOMMENDED_PLANNING_LAP3
+        return {**base, "latent": "features", "cp": MOLECULE_CP}
     if family == "compiler":
         if name == "paper":
             return {**PAPER_LAP3, "latent": "features", **COMPILER_LAP3}
@@ -180,12 +186,12 @@ def preset(name: str, method: str, family: str = "synthetic", task: str | None =
         opts = {}
     planner: dict[str, Any] = {}
     task_opts: dict[str, Any] = {}
-    if family in ("nav", "minigrid", "compiler") and method != "lap3":
+    if family in ("nav", "minigrid", "compiler", "molecules") and method != "lap3":
         task_opts["latent"] = "none"  # only LaP3 partitions on features: skip rendering, the CNN
     if family == "nav" and name == "recommended":
         planner = {"action_corr": ACTION_CORR}
         task_opts["success"] = "strict"
-    if name == "paper" and method == "lap3" and family in ("nav", "minigrid", "compiler"):
+    if name == "paper" and method == "lap3" and family in ("nav", "minigrid", "compiler", "molecules"):
         planner = dict(PAPER_PLANNER)
         if family == "nav":
             task_opts["latent"] = "cnn-authors"

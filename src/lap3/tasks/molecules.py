@@ -172,9 +172,44 @@ class MoleculeObjective:
         return f"{self.objective} {out['return']:.4f}: {s or '(empty molecule)'}"
 
     def save_plan(self, plan: Any, path: str | Path) -> Path:
-        """Write the plan's molecule (SMILES, one line) to ``path``."""
+        """Write the plan's molecule to ``path``: SMILES (one line), or a picture for ``.png``."""
         p = Path(path)
+        if p.suffix.lower() == ".png":
+            return self.plot(plan, p)
         p.write_text(self.smiles(plan)[0] + "\n")
+        return p
+
+    def top_molecules(self, X: Any, values: Any, k: int = 12) -> list[tuple[str, float]]:
+        """The ``k`` best distinct molecules (canonical SMILES, score) among evaluated points X
+        with their returns ``values``, best first."""
+        from lap3.molecules.objectives import canonical
+
+        order = np.argsort(-np.nan_to_num(np.asarray(values, float), nan=-np.inf), kind="stable")
+        X = self._flat(X)
+        out: list[tuple[str, float]] = []
+        seen: set[str] = set()
+        for start in range(0, len(order), 256):  # decode in chunks until k distinct are found
+            idx = order[start:start + 256]
+            for i, s in zip(idx, self.smiles(X[idx]), strict=True):
+                c = canonical(s) if s else None
+                if c and c not in seen:
+                    seen.add(c)
+                    out.append((c, float(values[i])))
+                    if len(out) == k:
+                        return out
+        return out
+
+    def save_episode(self, episode: Any, path: str | Path, k: int = 12) -> Path:
+        """The run's ``k`` best distinct molecules: a picture grid for ``.png``, else one
+        ``SMILES score`` line each."""
+        hist = episode.result.history
+        top = self.top_molecules(hist.X, hist.values, k)
+        p = Path(path)
+        if p.suffix.lower() == ".png":
+            from lap3.molecules.pictures import draw_molecules
+
+            return draw_molecules([s for s, _ in top], [v for _, v in top], p, title=self.objective)
+        p.write_text("".join(f"{s} {v:.6g}\n" for s, v in top))
         return p
 
     def plot(self, plan: Any, path: str | Path, title: str = "") -> Path:
