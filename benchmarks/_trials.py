@@ -62,3 +62,38 @@ def part_timer(parts: dict[str, float]) -> Callable[[str, Callable[..., Any]], C
                 parts[name] = parts.get(name, 0.0) + time.perf_counter() - t
         return wrapper
     return timed
+
+
+def reuse_verified(one: Callable[..., dict[str, Any]], source: Path, out: Path, labels: Sequence[str],
+                   tasks: Sequence[str], seeds: Iterable[int], budget: int,
+                   verify: int = 3) -> list[dict[str, Any]]:
+    """Copy the trials of ``labels`` stored in an older ``source`` file into ``out``, after
+    re-running ``verify`` of them per label (spread over tasks) and finding the same success and
+    return: trials are deterministic per seed, so matching re-runs show that the code has not
+    changed them since. Copied records name their file in ``same_as``. Raises SystemExit,
+    naming the trial, when a re-run differs."""
+    import json
+
+    have = {(r["task"], r["method"], r["seed"]) for r in load_rows(out)}
+    wanted = set(seeds)
+    stored = [r for r in load_rows(source) if r["method"] in labels and r["task"] in tasks
+              and r["seed"] in wanted and r.get("budget") == budget
+              and (r["task"], r["method"], r["seed"]) not in have]
+    new: list[dict[str, Any]] = []
+    for label in labels:
+        rows = sorted((r for r in stored if r["method"] == label), key=lambda r: (r["seed"], r["task"]))
+        if not rows:
+            continue
+        checks = rows[:: max(1, len(rows) // max(1, verify))][:verify]
+        for r in checks:
+            again = one(r["task"], label, r["seed"], budget)
+            if (again["success"], again["return"]) != (r["success"], r["return"]):
+                raise SystemExit(f"{source}: {label} on {r['task']} seed {r['seed']} re-runs to "
+                                 f"return {again['return']!r}, not the stored {r['return']!r}: "
+                                 "the code changed these trials; run them instead of reusing them")
+            new.append(again)
+        checked = {(r["task"], r["seed"]) for r in checks}
+        new += [{**r, "same_as": source.name} for r in rows if (r["task"], r["seed"]) not in checked]
+    with out.open("a") as fh:
+        fh.writelines(json.dumps(r) + "\n" for r in new)
+    return new

@@ -20,7 +20,7 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import numpy as np  # noqa: E402
 
-from _trials import episode_row, load_rows, run_missing  # noqa: E402
+from _trials import episode_row, load_rows, reuse_verified, run_missing  # noqa: E402
 from lap3.envs.minigrid_tasks import TASKS as _GRID_TASKS  # noqa: E402
 from lap3.runner.tables_minigrid import PAPER_RETURNS  # noqa: E402
 
@@ -127,6 +127,10 @@ def main() -> None:
     ap.add_argument("--budget", type=int, default=BUDGET, help="rollouts per trial (use its own --out)")
     ap.add_argument("--speed", action="store_true", help="time DoorKey-6x6 rollouts instead")
     ap.add_argument("--table", action="store_true", help="print the table of the stored trials only")
+    ap.add_argument("--reuse", default=None, metavar="FILE",
+                    help="copy these labels' trials from an older records file, after re-running "
+                         "--verify of each and finding them unchanged (e.g. the peers' rows)")
+    ap.add_argument("--verify", type=int, default=3, help="trials re-run per label with --reuse")
     args = ap.parse_args()
     if args.speed:
         from bench_minigrid_speed import speed
@@ -140,6 +144,9 @@ def main() -> None:
     rows = load_rows(out)
     have = {(r["task"], r["method"], r["seed"]) for r in rows}
     seeds = range(args.seed_offset, args.seed_offset + args.seeds)
+    if args.reuse and not args.table:
+        rows += reuse_verified(one, Path(args.reuse), out, methods, tasks, seeds, args.budget, args.verify)
+        have = {(r["task"], r["method"], r["seed"]) for r in rows}
     jobs = [(t, m, s) for s in seeds for t in tasks for m in methods if (t, m, s) not in have]
     if not args.table:
         rows += run_missing(one, jobs, out, args.workers, (args.budget,))
