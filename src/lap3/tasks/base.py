@@ -73,3 +73,22 @@ class DrawsPath(Protocol):
 
     def plot(self, plan: Any, path: str | Path, title: str = "") -> Path:
         """Draw ``plan``'s executed path into ``path``; returns the path written."""
+
+
+class GaussianPlan:
+    """``dim`` and ``space`` of a planning task whose plans are ``horizon * action_dim``
+    coordinates under an N(0, sigma0^2 I) prior (a mixin; the class sets the three fields)."""
+
+    horizon: int
+    action_dim: int
+    sigma0: float
+
+    @property
+    def dim(self) -> int:
+        """Coordinates of a plan: horizon * action_dim."""
+        return self.horizon * self.action_dim
+
+    @property
+    def space(self) -> Space:
+        """Unbounded, prior N(0, sigma0^2 I)."""
+        return Space.gaussian(0.0, self.sigma0, dim=self.dim)

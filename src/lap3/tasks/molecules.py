@@ -24,7 +24,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from lap3.space import FloatArray, Space
+from lap3.space import FloatArray
+from lap3.tasks.base import GaussianPlan
 
 PREFIX = "mol-"
 SEARCH_SPACES = ("latent", "strings")
@@ -49,7 +50,7 @@ def _decoder(path: str | None) -> Any:
 
 
 @dataclass(eq=False)
-class MoleculeObjective:
+class MoleculeObjective(GaussianPlan):
     """One objective in one search space, as a planning task and a batched objective.
 
     Attributes:
@@ -88,15 +89,6 @@ class MoleculeObjective:
         else:
             self.horizon, self.action_dim = STRING_LENGTH, len(STRING_SYMBOLS)
         self.default_budget = BUDGETS.get(self.objective, OTHER_BUDGET)
-
-    @property
-    def dim(self) -> int:
-        return self.horizon * self.action_dim
-
-    @property
-    def space(self) -> Space:
-        """Unbounded, prior N(0, sigma0^2 I)."""
-        return Space.gaussian(0.0, self.sigma0, dim=self.dim)
 
     @property
     def partition_latent(self) -> str:
