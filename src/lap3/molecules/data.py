@@ -143,12 +143,17 @@ class Vocabulary:
 
     def smiles(self, ids: NDArray[np.integer]) -> list[str]:
         """SMILES of rows of ids (SELFIES decoding; "" for an empty molecule)."""
-        import selfies as sf
+        return decode_selfies(self.selfies(ids))
 
-        out = []
-        for s in self.selfies(ids):
-            try:
-                out.append((sf.decoder(s) or "") if s else "")
-            except sf.DecoderError:
-                out.append("")
-        return out
+
+def decode_selfies(strings: Sequence[str]) -> list[str]:
+    """SMILES of SELFIES strings; "" for an empty molecule or one SELFIES cannot decode."""
+    import selfies as sf
+
+    out = []
+    for s in strings:
+        try:
+            out.append((sf.decoder(s) or "") if s else "")
+        except sf.DecoderError:
+            out.append("")
+    return out

@@ -109,16 +109,10 @@ class MoleculeObjective(GaussianPlan):
         X = self._flat(X)
         if self.search == "latent":
             return list(_decoder(self.weights).smiles(X))
-        import selfies as sf
+        from lap3.molecules.data import decode_selfies
 
         idx = np.argmax(X.reshape(len(X), self.horizon, self.action_dim), axis=2)
-        out = []
-        for row in idx:
-            try:
-                out.append(sf.decoder("".join(STRING_SYMBOLS[i] for i in row)) or "")
-            except sf.DecoderError:
-                out.append("")
-        return out
+        return decode_selfies(["".join(STRING_SYMBOLS[i] for i in row) for row in idx])
 
     def _fingerprints(self, smiles: list[str]) -> FloatArray:
         from rdkit import Chem, DataStructs, rdBase
@@ -146,9 +140,11 @@ class MoleculeObjective(GaussianPlan):
 
     def outcome(self, plan: Any) -> dict[str, float]:
         """``return`` (the score), ``success`` (a non-empty valid molecule), ``atoms``."""
+        return self._outcome(self.smiles(plan)[0])
+
+    def _outcome(self, s: str) -> dict[str, float]:
         from lap3.molecules.objectives import canonical, score
 
-        s = self.smiles(plan)[0]
         c = canonical(s) if s else None
         atoms = 0.0
         if c:
@@ -160,7 +156,7 @@ class MoleculeObjective(GaussianPlan):
 
     def describe(self, plan: Any) -> str:
         s = self.smiles(plan)[0]
-        out = self.outcome(plan)
+        out = self._outcome(s)
         return f"{self.objective} {out['return']:.4f}: {s or '(empty molecule)'}"
 
     def save_plan(self, plan: Any, path: str | Path) -> Path:
@@ -209,7 +205,7 @@ class MoleculeObjective(GaussianPlan):
         from lap3.molecules.pictures import draw_molecules
 
         s = self.smiles(plan)[0]
-        out = self.outcome(plan)
+        out = self._outcome(s)
         return draw_molecules([s], [out["return"]], path, title=title or self.objective)
 
 
