@@ -40,12 +40,12 @@ def test_string_space_decodes_argmax_symbols_with_selfies() -> None:
 
 def test_fingerprint_features_are_rdkit_morgan_bits() -> None:
     task = make_task("mol-qed-strings", latent="fingerprint")
-    X = np.stack([logits(["[C]", "[C]", "[O]"]), logits([])])
+    X = np.stack([logits(["[C]"] * 6 + ["[O]"]), logits([])])  # hexanol: long enough that radius matters
     _, feats = task(X)
     assert feats is not None and feats.shape == (2, FINGERPRINT_BITS)
     gen = rdFingerprintGenerator.GetMorganGenerator(radius=2, fpSize=FINGERPRINT_BITS)
     want = np.zeros(FINGERPRINT_BITS)
-    DataStructs.ConvertToNumpyArray(gen.GetFingerprint(Chem.MolFromSmiles("CCO")), want)
+    DataStructs.ConvertToNumpyArray(gen.GetFingerprint(Chem.MolFromSmiles("CCCCCCO")), want)
     np.testing.assert_array_equal(feats[0], want)
     assert not feats[1].any()  # the empty molecule has no bits
     assert task.partition_latent == "features"
