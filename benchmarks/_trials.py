@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable, Iterable, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
@@ -18,7 +18,8 @@ def load_rows(out: Path) -> list[dict[str, Any]]:
 def run_missing(one: Callable[..., dict[str, Any]], jobs: Sequence[tuple[Any, ...]], out: Path,
                 workers: int, extra: Iterable[Any] = ()) -> list[dict[str, Any]]:
     """Run ``one(*job, *extra)`` for every job on a process pool, appending each record to
-    ``out`` as soon as it is back (so an interrupted run resumes); returns the new records."""
+    ``out`` as soon as it is back, in the order they finish (so an interrupted run loses only the
+trials still running); returns the new records."""
     from tqdm import tqdm
 
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -27,7 +28,7 @@ def run_missing(one: Callable[..., dict[str, Any]], jobs: Sequence[tuple[Any, ..
         return new
     with out.open("a") as fh, tqdm(total=len(jobs), desc="trials") as bar, \
             ProcessPoolExecutor(max(1, workers)) as ex:
-        for f in [ex.submit(one, *j, *extra) for j in jobs]:
+        for f in as_completed([ex.submit(one, *j, *extra) for j in jobs]):
             r = f.result()
             fh.write(json.dumps(r) + "\n")
             fh.flush()

@@ -216,6 +216,25 @@ def test_lap3_realnvp_is_reproducible_and_resumes_exactly(space):
     assert restored.best_value == ref.best_value
 
 
+def test_flow_latents_follow_a_leaf_that_grows_between_rebuilds():
+    """With grow_leaves (the paper preset) a leaf's rows grow within an epoch: the z handed to
+    the inner sampler always matches the leaf's X row for row (a stale cache crashed table 19)."""
+    opt = make_optimizer("lap3", Space.gaussian(np.zeros(4), 2.0), seed=0, grow_leaves=True,
+                         warm_start="cma", **{**FLOW, "repartition_every": 15})
+    fs = opt.flow_sampler
+    seen = []
+    inner_propose = fs.inner.propose
+
+    def spy(ctx, n):
+        assert np.allclose(ctx.X, fs.flow.forward(opt.store.X[ctx.indices]))
+        seen.append(len(ctx.X))
+        return inner_propose(ctx, n)
+
+    fs.inner.propose = spy
+    run(opt, sphere, 40, q=1)
+    assert seen and max(seen) > min(seen)  # a leaf did grow
+
+
 def test_realnvp_with_region_restriction():
     opt = make_optimizer("lamcts", Space.box(-5, 5, dim=3), seed=0, n_init=10,
                          repartition_every=10, leaf_size=8, sampling_latent="realnvp",

@@ -81,10 +81,15 @@ class FlowSampler:
         return self.flow.inverse(np.asarray(Z, dtype=float)), tokens
 
     def _latents(self, ctx: LeafContext) -> FloatArray:
-        """z of the leaf's samples, cached while the leaf and the flow stay the same."""
+        """z of the leaf's samples, cached while the leaf and the flow stay the same. A leaf
+        that grows between rebuilds (``grow_leaves``) appends rows: only those are mapped."""
         key = (ctx.epoch, tuple(ctx.key))
-        if self._zcache is None or self._zcache[0] != key:
-            self._zcache = (key, self.flow.forward(ctx.X))
+        X = np.asarray(ctx.X, dtype=float)
+        if self._zcache is None or self._zcache[0] != key or len(self._zcache[1]) > len(X):
+            self._zcache = (key, self.flow.forward(X))
+        elif len(self._zcache[1]) < len(X):
+            Z = self._zcache[1]
+            self._zcache = (key, np.concatenate([Z, self.flow.forward(X[len(Z):])]))
         return self._zcache[1]
 
     def observe(self, tokens: list[Any], values: FloatArray, indices: NDArray[np.intp]) -> None:

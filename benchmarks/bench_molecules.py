@@ -1,0 +1,199 @@
+"""Molecular design (issue 14; appendix H.3, tables 9, 15, 20): best score per run.
+
+    python benchmarks/bench_molecules.py --seeds 16 --workers 2            # table 9 (and NGOpt)
+    python benchmarks/bench_molecules.py --table 15 --seeds 16             # max vs mean UCB
+    python benchmarks/bench_molecules.py --table 20 --seeds 16             # with vs without the latent
+    python benchmarks/bench_molecules.py --report --pictures lap3_out/mols # table + best-molecule PNGs
+
+Every trial runs one method for the objective's budget (1000 queries for QED, 4000 for the
+others; appendix H.3) in the 32-d latent of lap3's shipped SELFIES VAE, or, with ``-strings``,
+over strings of 50 SELFIES symbols (table 20), and records the best score and the run's five
+best distinct molecules (SMILES). Records are appended to a JSON-lines file as they finish, so
+an interrupted run resumes. Every method gets its paper preset (LaP3: Cp 0.5, one candidate per
+selection, the authors' code choices; docs/protocol.md §5).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+from typing import Any
+
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_v] = "1"
+
+import numpy as np  # noqa: E402
+
+from _trials import load_rows, run_missing  # noqa: E402
+
+OBJECTIVES = ("qed", "plogp", "osimertinib", "fexofenadine", "ranolazine", "perindopril",
+              "amlodipine", "sitagliptin", "zaleplon")
+"""Default objectives (lap3.molecules.objectives.OBJECTIVES, in the issue's order)."""
+TABLES = {
+    "9": ("random", "cem", "cmaes", "lamcts", "nevergrad", "lap3", "lap3-rec"),
+    "15": ("lap3", "lap3-mean"),
+    "20": ("lap3", "lap3-strings", "random-strings", "cmaes-strings"),
+}
+"""Rows of each table. ``nevergrad`` is NGOpt in the latent (the peer a user would pick);
+``lap3-rec`` is lap3's recommended preset (values normalised, 20 candidates per ask). Modifiers:
+``-mean`` (UCB on the node's mean), ``-fp`` (partition on the molecule's Morgan fingerprint),
+``-strings`` (the string space), ``-cp<c>``, ``-batch<n>``."""
+PAPER_QED = {"lap3": 0.916}
+"""The paper's best QED of LaP3 at 1000 queries (table 9; hgraph2graph's latent)."""
+
+
+def method_options(label: str) -> tuple[str, dict[str, Any], dict[str, Any], int | None, str]:
+    """(registered method, options, task options, candidates per ask, space suffix) of a label."""
+    from lap3.optimizers.presets import preset
+
+    base, *mods = label.split("-")
+    p = preset("paper", base, "molecules")
+    opts, task_opts = dict(p.method), dict(p.task)
+    batch = p.planner.get("batch_size")
+    suffix = ""
+    for m in mods:
+        if m == "strings":
+            suffix = "-strings"
+        elif base == "lap3" and m == "mean":
+            opts["node_value"] = "mean"
+        elif base == "lap3" and m == "fp":
+            task_opts["latent"] = "fingerprint"
+        elif base == "lap3" and m == "rec":
+            rec = preset("recommended", "lap3", "molecules")
+            opts, batch = dict(rec.method), rec.planner.get("batch_size")
+        elif base == "lap3" and m.startswith("cp") and m[2:].replace(".", "").isdigit():
+            opts["cp"] = float(m[2:])
+        elif m.startswith("batch") and m[5:].isdigit():
+            batch = int(m[5:])
+        else:
+            raise ValueError(f"label {label!r}: unknown modifier {m!r}")
+    return base, opts, task_opts, (None if batch is None else int(batch)), suffix
+
+
+def one(objective: str, label: str, seed: int, weights: str | None = None) -> dict[str, Any]:
+    """One trial as a JSON-lines record."""
+    from lap3.molecules.objectives import WORST
+    from lap3.planning.episode import run_episode
+
+    method, opts, task_opts, batch, suffix = method_options(label)
+    if weights:
+        task_opts["weights"] = weights
+    ep = run_episode(f"mol-{objective}{suffix}", method, preset=None, seed=seed, options=opts,
+                     task_options=task_opts, batch_size=batch)
+    hist = ep.result.history
+    top = ep.task_object.top_molecules(hist.X, hist.values, 5)
+    vals = np.asarray(hist.values, dtype=float)
+    return {"objective": objective, "method": label, "seed": seed, "budget": int(len(vals)),
+            "best": float(np.max(vals)), "top": top, "wall": ep.wall_s,
+            "scored": float(np.mean(vals > WORST[objective]))}
+
+
+def _mean_se(v: np.ndarray) -> tuple[float, float]:
+    return float(v.mean()), float(v.std(ddof=1) / np.sqrt(len(v))) if len(v) > 1 else 0.0
+
+
+def table(rows: list[dict[str, Any]], methods: list[str], objectives: list[str],
+          against: str = "lap3") -> None:
+    """Best score per run, mean ± s.e. over seeds, and each method's paired difference from
+    ``against`` (same seeds); the last column is the median wall time of a trial."""
+    print("\nbest score per run (mean ± s.e. over seeds; higher is better); "
+          "budget 1000 queries for QED, 4000 for the others")
+    print(f"{'method':16s}" + "".join(f"{o:>17s}" for o in objectives) + f"{'s/trial':>9s}")
+    by = {(r["objective"], r["method"], r["seed"]): r for r in rows}
+    for m in methods:
+        cells, walls = [], []
+        for o in objectives:
+            rs = [r for (oo, mm, _), r in by.items() if oo == o and mm == m]
+            if not rs:
+                cells.append(f"{'—':>17s}")
+                continue
+            mu, se = _mean_se(np.array([r["best"] for r in rs]))
+            walls += [r["wall"] for r in rs]
+            cells.append(f"{mu:9.4f}±{se:6.4f}".rjust(17))
+        print(f"{m:16s}" + "".join(cells) + (f"{np.median(walls):9.1f}" if walls else ""))
+    print("n = " + ", ".join(f"{m}: {sum(k[1] == m for k in by)}" for m in methods))
+    if against in methods:
+        print(f"\npaired difference from {against} (method − {against}, same seeds; mean ± s.e.)")
+        for m in methods:
+            if m == against:
+                continue
+            cells = []
+            for o in objectives:
+                d = np.array([by[(o, m, s)]["best"] - by[(o, against, s)]["best"]
+                              for (oo, mm, s) in by if oo == o and mm == m and (o, against, s) in by])
+                cells.append(f"{'—':>17s}" if len(d) == 0 else
+                             "{:+9.4f}±{:6.4f}".format(*_mean_se(d)).rjust(17))
+            print(f"{m:16s}" + "".join(cells))
+    for o in objectives:
+        best = max((r for r in rows if r["objective"] == o and r["top"]), default=None,
+                   key=lambda r: r["best"])
+        if best is not None:
+            print(f"best {o}: {best['best']:.4f} ({best['method']}, seed {best['seed']}): "
+                  f"{best['top'][0][0]}")
+    if "qed" in objectives and "lap3" in methods:
+        q = [r["best"] for r in rows if r["objective"] == "qed" and r["method"] == "lap3"]
+        if q:
+            print(f"QED, lap3: best over runs {max(q):.4f}, mean {np.mean(q):.4f}; "
+                  f"paper's LaP3 {PAPER_QED['lap3']}")
+
+
+def pictures(rows: list[dict[str, Any]], methods: list[str], objectives: list[str], folder: Path) -> None:
+    """One PNG per objective and method: the best distinct molecules over all its runs."""
+    from lap3.molecules.pictures import draw_molecules
+
+    folder.mkdir(parents=True, exist_ok=True)
+    for o in objectives:
+        for m in methods:
+            pool: dict[str, float] = {}
+            for r in rows:
+                if r["objective"] == o and r["method"] == m:
+                    for s, v in r["top"]:
+                        pool[s] = max(v, pool.get(s, -np.inf))
+            if pool:
+                top = sorted(pool.items(), key=lambda kv: -kv[1])[:12]
+                path = draw_molecules([s for s, _ in top], [v for _, v in top],
+                                      folder / f"{o}_{m}.png", title=f"{o}, {m}")
+                print(f"wrote {path}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--seeds", type=int, default=16)
+    ap.add_argument("--objectives", default=",".join(OBJECTIVES))
+    ap.add_argument("--table", default="9", choices=sorted(TABLES), help="which table's rows")
+    ap.add_argument("--methods", default=None, help="labels (default: the table's rows)")
+    ap.add_argument("--against", default="lap3", help="label the paired differences are taken from")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--weights", default=None, help="another VAE's .npz (default: the shipped one)")
+    ap.add_argument("--out", default="benchmarks/results/molecules.jsonl")
+    ap.add_argument("--report", action="store_true", help="print the stored trials' table only")
+    ap.add_argument("--pictures", default=None, help="folder for the best molecules' PNG grids")
+    args = ap.parse_args()
+    objectives = args.objectives.split(",")
+    methods = args.methods.split(",") if args.methods else list(TABLES[args.table])
+    from lap3.molecules.objectives import OBJECTIVES as KNOWN
+
+    for o in objectives:
+        if o not in KNOWN:
+            raise SystemExit(f"--objectives: unknown {o!r}; choose from {', '.join(KNOWN)}")
+    for m in methods:
+        try:
+            method_options(m)  # fail early on a bad label
+        except ValueError as e:
+            raise SystemExit(f"--methods: {e}") from None
+    out = Path(args.out)
+    rows = load_rows(out)
+    have = {(r["objective"], r["method"], r["seed"]) for r in rows}
+    jobs = [(o, m, s) for s in range(args.seeds) for o in objectives for m in methods
+            if (o, m, s) not in have]
+    if not args.report:
+        rows += run_missing(one, jobs, out, args.workers, extra=(args.weights,))
+    rows = [r for r in rows if r["seed"] < args.seeds]
+    table(rows, methods, objectives, args.against)
+    if args.pictures:
+        pictures(rows, methods, objectives, Path(args.pictures))
+
+
+if __name__ == "__main__":
+    main()
