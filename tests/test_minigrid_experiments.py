@@ -28,6 +28,9 @@ def test_minigrid_tables_are_registered_with_the_papers_returns() -> None:
     assert ref is not None and ref.mean == -113.53
     lap3_opts = dict(next(s for s in t13.settings if s.row == "LaP3").options)
     assert lap3_opts["cp"] == 2.0 and lap3_opts["node_value"] == "max"
+    assert lap3_opts["batch_size"] == 1 and lap3_opts["grow_leaves"] is True  # the authors' code
+    for name in ("table13", "table17", "table19"):  # every LaP3 row, ablations included
+        assert all(dict(s.options)["batch_size"] == 1 for s in get_experiment(name).settings)
     assert dict(next(s for s in t13.settings if s.row == "LaP3-mean").options)["node_value"] == "mean"
 
 

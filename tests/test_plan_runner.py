@@ -112,7 +112,7 @@ def test_planning_experiment_report(tmp_path: Path) -> None:
         assert sorted(p.name for p in paths) == ["point.png", "success.png"]
         assert write_csv(POINT, st, tmp_path / "t.csv") == 6
         header, first = (tmp_path / "t.csv").read_text().splitlines()[:2]
-        assert header.endswith(",metrics") and "success" in first
+        assert header.endswith(",metrics,artifacts") and "success" in first
 
 
 def test_store_upgrades_version_1(tmp_path: Path) -> None:
@@ -131,8 +131,31 @@ def test_store_upgrades_version_1(tmp_path: Path) -> None:
                      nfev=1, trace=np.zeros(1), wall_s=0.1, metrics={"success": 1})
         assert st.records("e")[1].metrics == {"success": 1.0}
     con = sqlite3.connect(path)
-    assert con.execute("SELECT value FROM meta WHERE key='schema_version'").fetchone()[0] == "2"
+    assert con.execute("SELECT value FROM meta WHERE key='schema_version'").fetchone()[0] == "3"
     assert json.loads(con.execute("SELECT metrics FROM trials WHERE seed=1").fetchone()[0])
+    con.close()
+
+
+def test_store_upgrades_version_2_and_keeps_artifacts(tmp_path: Path) -> None:
+    path = tmp_path / "v2.sqlite"
+    with ResultStore(path) as st:
+        st.add_trial("e", "k", 0, row="r", column="c", config={}, value=1.0, regret=None,
+                     nfev=1, trace=np.zeros(1), wall_s=0.1, metrics={"success": 1})
+    con = sqlite3.connect(path)  # a file written by schema version 2: no artifacts column
+    con.execute("ALTER TABLE trials DROP COLUMN artifacts")
+    con.execute("UPDATE meta SET value='2' WHERE key='schema_version'")
+    con.commit()
+    con.close()
+    top = [["CCO", 0.41], ["c1ccccc1", 0.44]]
+    with ResultStore(path) as st:
+        old = st.records("e")[0]
+        assert old.artifacts == {} and old.metrics == {"success": 1.0}
+        st.add_trial("e", "k", 1, row="r", column="c", config={}, value=1.0, regret=None,
+                     nfev=1, trace=np.zeros(1), wall_s=0.1, artifacts={"top": top})
+    with ResultStore(path) as st:  # reopened: the artifacts come back as stored
+        assert st.records("e")[1].artifacts == {"top": top}
+    con = sqlite3.connect(path)
+    assert con.execute("SELECT value FROM meta WHERE key='schema_version'").fetchone()[0] == "3"
     con.close()
 
 
@@ -161,6 +184,11 @@ def test_navigation_tables_are_registered() -> None:
     lap3 = {s.column: dict(s.options) for s in t5.settings if s.row == "LaP3"}
     assert lap3["SelectObj"]["cp"] == 4.0 and lap3["MazeS3"]["cp"] == 2.0
     assert lap3["MazeS3"]["latent"] == "features" and lap3["MazeS3"]["persist"] is False
+    # the paper preset in full: one candidate per selection, the authors' latent, RS from N(0, 1)
+    assert all(o["batch_size"] == 1 for o in lap3.values())
+    kw = {s.row: dict(s.task_kwargs) for s in t5.settings if s.column == "MazeS3"}
+    assert kw["LaP3"] == {"latent": "cnn-authors"} and kw["RS"] == {"latent": "none"}
+    assert {dict(s.options)["sigma"] for s in t5.settings if s.row == "RS"} == {1.0}
     ref = t5.reference_for("LaP3", "SelectObj")
     assert ref is not None and (ref.mean, ref.se) == (45.3, 3.1)
     assert t5.reference_for("PPO", "SelectObj") == Reference("PPO", "SelectObj", 31.3, 8.2)
@@ -168,6 +196,8 @@ def test_navigation_tables_are_registered() -> None:
     opts = {s.row: dict(s.options) for s in t7.settings if s.column == "MazeS3"}
     assert opts["LaP3-mean"]["node_value"] == "mean" and opts["LaP3-nolatent"]["latent"] == "x"
     assert opts["LaP3-notree"]["descend"] is False and opts["LaP3-noUCB"]["cp"] == 0.0
+    kw = {s.row: dict(s.task_kwargs) for s in t7.settings if s.column == "MazeS3"}
+    assert kw["LaP3-noUCB"] == {"latent": "cnn-authors"} and kw["LaP3-nolatent"] == {"latent": "none"}
     t11 = get_experiment("table11")
     assert t11.rows == ["CEM", "LaP3 Cp=1", "LaP3 Cp=2", "LaP3 Cp=4"]
     assert t11.reference_for("LaP3 Cp=2", "SelectObj").mean == 23.1  # type: ignore[union-attr]

@@ -33,6 +33,7 @@ from lap3.runner.store import DEFAULT_DB, ResultStore, TrialRecord
 from lap3.runner.tables import nav_grid  # registers the paper's tables and the nav tasks
 from lap3.runner.tables_compiler import compiler_grid  # registers the compiler tables
 from lap3.runner.tables_minigrid import minigrid_grid  # registers the MiniGrid tables and tasks
+from lap3.runner.tables_molecules import molecule_grid  # registers the molecule tables
 from lap3.tasks.registry import available_tasks, register_task_family
 
 __all__ = [
@@ -54,6 +55,7 @@ __all__ = [
     "format_table",
     "get_experiment",
     "minigrid_grid",
+    "molecule_grid",
     "nav_grid",
     "register_experiment",
     "register_task_family",

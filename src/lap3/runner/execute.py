@@ -60,6 +60,7 @@ class TrialOutcome:
     trace: FloatArray
     wall_s: float
     metrics: dict[str, float] = field(default_factory=dict)
+    artifacts: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -108,7 +109,8 @@ def run_trial_with_optimizer(job: Job) -> tuple[TrialOutcome, Optimizer | None]:
 
     For a planning trial ``value`` and ``trace`` are the best return found and the best-so-far
     return after each rollout, and ``metrics`` the executed plan's outcome (``success``,
-    ``return``, ...).
+    ``return``, ...). A task with ``trial_artifacts(episode)`` adds its JSON data (molecules:
+    the best SMILES) as ``artifacts``.
     """
     s = job.setting
     ep = run_episode(s.task, s.method, preset=None, budget=s.budget, seed=job.seed,
@@ -116,6 +118,9 @@ def run_trial_with_optimizer(job: Job) -> tuple[TrialOutcome, Optimizer | None]:
     out = TrialOutcome(job, ep.value, ep.regret, ep.nfev,
                        ep.trace if ep.regret is None else ep.trace - (ep.value - ep.regret),
                        float(ep.result.wall_time), ep.metrics)
+    extra = getattr(ep.task_object, "trial_artifacts", None)
+    if callable(extra):
+        out = dataclasses.replace(out, artifacts=dict(extra(ep)))
     return out, ep.optimizer
 
 
@@ -281,7 +286,7 @@ def run_experiment(
             store.add_trial(experiment.name, s.key, out.job.seed, row=s.row, column=s.column,
                             config={**s.config, "seed": out.job.seed}, value=out.value,
                             regret=out.regret, nfev=out.nfev, trace=out.trace,
-                            wall_s=out.wall_s, metrics=out.metrics)
+                            wall_s=out.wall_s, metrics=out.metrics, artifacts=out.artifacts)
             store.release(experiment.name, s.key, out.job.seed, feed.owner)
             summary.completed += 1
         bar.update(1)

@@ -243,7 +243,8 @@ def write_plots(experiment: Experiment, store: ResultStore, outdir: str | Path) 
     (median over trials) with its interquartile band, log y axis.
 
     Planning experiments: the best-so-far return (linear axis), and ``success.png``, the
-    success % per task and method (± s.e.) beside the paper's values (hatched).
+    success % per task and method (± s.e.) beside the paper's values (hatched). Molecule
+    experiments: also ``COLUMN-ROW-molecules.png``, each cell's best molecules (RDKit).
 
     Returns:
         The files written (columns without stored trials are skipped).
@@ -290,6 +291,32 @@ def write_plots(experiment: Experiment, store: ResultStore, outdir: str | Path) 
         bars = _success_bars(experiment, store, outdir, Figure, FigureCanvasAgg)
         if bars is not None:
             written.append(bars)
+    written += _molecule_grids(experiment, store, outdir)
+    return written
+
+
+MOLECULES_PER_GRID = 12
+
+
+def _molecule_grids(experiment: Experiment, store: ResultStore, outdir: Path) -> list[Path]:
+    """``COLUMN-ROW-molecules.png`` per cell whose trials stored molecules (artifact ``top``):
+    the cell's best distinct molecules over all its trials, an RDKit grid."""
+    pools: dict[tuple[str, str], dict[str, float]] = {}
+    for r in store.records(experiment.name, with_trace=False):
+        for smiles, score in r.artifacts.get("top", []):
+            pool = pools.setdefault((r.column, r.row), {})
+            pool[smiles] = max(float(score), pool.get(smiles, -np.inf))
+    if not pools:
+        return []
+    from lap3.molecules.pictures import draw_molecules
+
+    written = []
+    for (col, row), pool in sorted(pools.items()):
+        top = sorted(pool.items(), key=lambda kv: -kv[1])[:MOLECULES_PER_GRID]
+        outdir.mkdir(parents=True, exist_ok=True)
+        written.append(draw_molecules([m for m, _ in top], [v for _, v in top],
+                                      outdir / f"{_slug(col)}-{_slug(row)}-molecules.png",
+                                      title=f"{col}, {row}"))
     return written
 
 
@@ -327,7 +354,7 @@ def _success_bars(experiment: Experiment, store: ResultStore, outdir: Path, figu
 
 CSV_FIELDS = ("experiment", "row", "column", "task", "task_kwargs", "method", "options",
               "budget", "seed", "value", "regret", "nfev", "wall_s", "created", "lap3_version",
-              "setting_key", "metrics")
+              "setting_key", "metrics", "artifacts")
 
 
 def write_csv(experiment: Experiment, store: ResultStore, path: str | Path) -> int:
@@ -354,5 +381,6 @@ def write_csv(experiment: Experiment, store: ResultStore, path: str | Path) -> i
                 "regret": r.regret, "nfev": r.nfev, "wall_s": r.wall_s, "created": r.created,
                 "lap3_version": r.versions.get("lap3"), "setting_key": r.setting_key,
                 "metrics": json.dumps(r.metrics, sort_keys=True),
+                "artifacts": json.dumps(r.artifacts, sort_keys=True),
             })
     return len(recs)

@@ -6,7 +6,8 @@ most the trials in flight and a rerun skips everything already stored; inserting
 is a no-op. Traces (best-so-far regret after each evaluation) are stored as zlib-compressed
 little-endian float32 bytes: about 4 bytes per evaluation before compression, far less after,
 since a best-so-far curve is mostly flat. Named per-trial metrics (planning: success, executed
-return) are a JSON object per trial.
+return) are a JSON object per trial, and so are a task's artifacts (small JSON data such as a
+molecule run's best SMILES, drawn by ``lap3 report``).
 
 Several runners may share one file (two ``lap3 bench`` on one ``--db``): each claims a trial
 (:meth:`ResultStore.claim`, table ``claims``: trial key, owner id, pid, host, time) in a
@@ -44,8 +45,9 @@ from lap3.space import FloatArray
 
 DEFAULT_DB = "lap3_results.sqlite"
 TRACE_FORMAT = "f4-zlib"
-SCHEMA_VERSION = 2
-"""2 added ``trials.metrics``; version-1 files are upgraded in place when opened."""
+SCHEMA_VERSION = 3
+"""2 added ``trials.metrics``, 3 ``trials.artifacts``; older files are upgraded in place when
+opened."""
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS trials (
@@ -65,6 +67,7 @@ CREATE TABLE IF NOT EXISTS trials (
     versions TEXT NOT NULL,
     created TEXT NOT NULL,
     metrics TEXT NOT NULL DEFAULT '{}',
+    artifacts TEXT NOT NULL DEFAULT '{}',
     UNIQUE (experiment, setting_key, seed)
 );
 CREATE TABLE IF NOT EXISTS failures (
@@ -218,6 +221,8 @@ class TrialRecord:
         versions: Package versions it ran with.
         created: UTC timestamp (ISO 8601).
         metrics: Named per-trial numbers (planning: ``success`` 0/1, ``return``).
+        artifacts: The task's JSON data about the trial (molecules: ``top``, the best distinct
+            molecules as ``[smiles, score]`` pairs).
     """
 
     experiment: str
@@ -234,6 +239,7 @@ class TrialRecord:
     versions: dict[str, Any]
     created: str
     metrics: dict[str, float] = field(default_factory=dict)
+    artifacts: dict[str, Any] = field(default_factory=dict)
 
     @property
     def score(self) -> float | None:
@@ -295,8 +301,8 @@ class ResultStore:
         row = con.execute("SELECT value FROM meta WHERE key='schema_version'").fetchone()
         if row is None or not str(row[0]).isdigit():
             raise NotAResultsDatabaseError(self.path, "no lap3 schema version in it")
-        if int(row[0]) == 1:
-            self._upgrade_from_1()
+        if int(row[0]) in (1, 2):
+            self._upgrade()
             row = (SCHEMA_VERSION,)
         if int(row[0]) != SCHEMA_VERSION:
             raise ValueError(f"{self.path}: results schema version {row[0]}, this lap3 reads "
@@ -313,11 +319,12 @@ class ResultStore:
                 raise
             raise NotAResultsDatabaseError(self.path, str(exc)) from exc
 
-    def _upgrade_from_1(self) -> None:
+    def _upgrade(self) -> None:
         with self._tx() as con:
             cols = {r[1] for r in con.execute("PRAGMA table_info(trials)")}
-            if "metrics" not in cols:
-                con.execute("ALTER TABLE trials ADD COLUMN metrics TEXT NOT NULL DEFAULT '{}'")
+            for col in ("metrics", "artifacts"):
+                if col not in cols:
+                    con.execute(f"ALTER TABLE trials ADD COLUMN {col} TEXT NOT NULL DEFAULT '{{}}'")
             con.execute("UPDATE meta SET value=? WHERE key='schema_version'", (str(SCHEMA_VERSION),))
 
     # -- lifecycle ---------------------------------------------------------------------------
@@ -344,7 +351,8 @@ class ResultStore:
     def add_trial(self, experiment: str, setting_key: str, seed: int, *, row: str, column: str,
                   config: dict[str, Any], value: float | None, regret: float | None, nfev: int,
                   trace: FloatArray, wall_s: float, versions: dict[str, Any] | None = None,
-                  metrics: dict[str, float] | None = None) -> bool:
+                  metrics: dict[str, float] | None = None,
+                  artifacts: dict[str, Any] | None = None) -> bool:
         """Store one finished trial and commit; clears a failure recorded for it.
 
         Returns:
@@ -357,13 +365,13 @@ class ResultStore:
             cur = con.execute(
                 "INSERT OR IGNORE INTO trials (experiment, setting_key, seed, row_label, "
                 "column_label, config, value, regret, nfev, trace, trace_format, wall_s, "
-                "versions, created, metrics) VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)",
+                "versions, created, metrics, artifacts) VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)",
                 (experiment, setting_key, int(seed), row, column,
                  json.dumps(config, sort_keys=True), num(value), num(regret), int(nfev),
                  encode_trace(trace), TRACE_FORMAT, float(wall_s),
                  json.dumps(versions if versions is not None else package_versions()),
                  _now(), json.dumps({k: float(v) for k, v in (metrics or {}).items()},
-                                    sort_keys=True)))
+                                    sort_keys=True), json.dumps(artifacts or {}, sort_keys=True)))
             con.execute("DELETE FROM failures WHERE experiment=? AND setting_key=? AND seed=?",
                         (experiment, setting_key, int(seed)))
             return cur.rowcount == 1
@@ -403,7 +411,8 @@ class ResultStore:
             with_trace: Decode the traces (False leaves empty arrays, for speed).
         """
         sql = ("SELECT experiment, setting_key, seed, row_label, column_label, config, value, "
-               "regret, nfev, trace, trace_format, wall_s, versions, created, metrics FROM trials "
+               "regret, nfev, trace, trace_format, wall_s, versions, created, metrics, artifacts "
+               "FROM trials "
                "WHERE experiment=?")
         args: tuple[Any, ...] = (experiment,)
         if setting_key is not None:
@@ -416,7 +425,7 @@ class ResultStore:
                 config=json.loads(r[5]), value=r[6], regret=r[7], nfev=int(r[8]),
                 trace=decode_trace(r[9], r[10]) if with_trace else np.empty(0),
                 wall_s=float(r[11]), versions=json.loads(r[12]), created=r[13],
-                metrics=json.loads(r[14])))
+                metrics=json.loads(r[14]), artifacts=json.loads(r[15])))
         return out
 
     def failures(self, experiment: str) -> list[tuple[str, int, str]]:

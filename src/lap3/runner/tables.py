@@ -10,9 +10,8 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
-from lap3.optimizers.presets import ACTION_CORR, lamcts_options, lap3_options
+from lap3.optimizers.presets import ACTION_CORR, lamcts_options, lap3_options, preset
 from lap3.optimizers.presets import SIGMA_INIT as _SIGMA_INIT
-from lap3.planning.episode import TASK_LATENT
 from lap3.runner.experiments import Experiment, Reference, Setting, grid, register_experiment
 from lap3.tasks.nav import NAV_TASKS
 
@@ -21,8 +20,16 @@ RECOMMENDED_LAP3 = lap3_options("recommended", "nav")
 
 
 def paper_lap3(task: str) -> dict[str, Any]:
-    """The paper's LaP3 on navigation task ``task`` (:mod:`lap3.optimizers.presets`)."""
-    return lap3_options("paper", "nav", task)
+    """The paper's LaP3 on navigation task ``task`` (:mod:`lap3.optimizers.presets`), with its
+    planner option: one candidate per selection (docs/protocol.md §5)."""
+    p = preset("paper", "lap3", "nav", task)
+    return {**p.method, **p.planner}
+
+
+PAPER_LAP3_TASK = preset("paper", "lap3", "nav").task
+"""Task options of the paper's LaP3 on navigation: the authors' CNN(|frames − batch mean|)."""
+PAPER_RS = preset("paper", "random", "nav").method
+"""The authors' random shooting: every action from N(0, 1) (docs/protocol.md §4)."""
 
 
 def lamcts_preset(task: str) -> dict[str, Any]:
@@ -113,26 +120,21 @@ def nav_grid(rows: Sequence[NavRow],
                  for row, method, opts, kw in rows for task in tasks)
 
 
-LAP3_ROW: NavRow = ("LaP3", "lap3", _lap3(), {})
+LAP3_ROW: NavRow = ("LaP3", "lap3", _lap3(), PAPER_LAP3_TASK)
 BASELINE_ROWS: tuple[NavRow, ...] = (
     ("LaMCTS", "lamcts", lamcts_preset, NO_FEATURES),
     ("CMA-ES", "cmaes", _fixed({"sigma": SIGMA_INIT}), NO_FEATURES),
     ("CEM", "cem", _fixed({"sigma": SIGMA_INIT}), NO_FEATURES),
-    ("RS", "random", _fixed({}), NO_FEATURES),
+    ("RS", "random", _fixed(PAPER_RS), NO_FEATURES),
     ("VOOT", "voot", _fixed({}), NO_FEATURES),
     ("RandDOOT", "randdoot", _fixed({}), NO_FEATURES),
 )
 ABLATION_ROWS: dict[str, NavRow] = {
-    "mean": ("LaP3-mean", "lap3", _lap3(node_value="mean"), {}),
+    "mean": ("LaP3-mean", "lap3", _lap3(node_value="mean"), PAPER_LAP3_TASK),
     "nolatent": ("LaP3-nolatent", "lap3", _lap3(latent="x"), NO_FEATURES),
-    "notree": ("LaP3-notree", "lap3", _lap3(descend=False), {}),
-    "noUCB": ("LaP3-noUCB", "lap3", _lap3(cp=0.0), {}),
+    "notree": ("LaP3-notree", "lap3", _lap3(descend=False), PAPER_LAP3_TASK),
+    "noUCB": ("LaP3-noUCB", "lap3", _lap3(cp=0.0), PAPER_LAP3_TASK),
 }
-
-
-AUTHORS_LATENT_ROW: NavRow = ("LaP3 (authors' latent)", "lap3", _lap3(latent=TASK_LATENT),
-                              {"latent": "cnn-authors"})
-"""LaP3 on CNN(|frames - batch mean|), re-encoded at every rebuild (slow: for the ablation)."""
 
 
 def _nav_refs(table: Mapping[str, Sequence[tuple[float, float]]]) -> tuple[Reference, ...]:
@@ -193,7 +195,7 @@ register_experiment(Experiment(
 register_experiment(Experiment(
     name="table16",
     description="Navigation: partition latent vs none, appendix table 16 (success %)",
-    settings=nav_grid([ABLATION_ROWS["nolatent"], LAP3_ROW, AUTHORS_LATENT_ROW]),
+    settings=nav_grid([ABLATION_ROWS["nolatent"], LAP3_ROW]),
     trials=NAV_TRIALS,
     reference=_nav_refs({"LaP3-nolatent": _NOLATENT_PAPER, "LaP3": _LAP3_PAPER}),
     source=_NAV_SOURCE.format(16),
@@ -203,7 +205,7 @@ register_experiment(Experiment(
 register_experiment(Experiment(
     name="table11",
     description="Navigation: LaP3's sensitivity to Cp, appendix table 11 (success %)",
-    settings=nav_grid([BASELINE_ROWS[2], *((f"LaP3 Cp={cp:g}", "lap3", _lap3(cp=cp), {})
+    settings=nav_grid([BASELINE_ROWS[2], *((f"LaP3 Cp={cp:g}", "lap3", _lap3(cp=cp), PAPER_LAP3_TASK)
                                           for cp in (1.0, 2.0, 4.0))]),
     trials=NAV_TRIALS,
     reference=_nav_refs({
@@ -218,10 +220,11 @@ register_experiment(Experiment(
 
 register_experiment(Experiment(
     name="nav-tuning",
-    description="Navigation: CEM/CMA-ES sigma grid of appendix G and LaP3 paper vs recommended",
+    description="Navigation: CEM/CMA-ES/RS sigma grid of appendix G and LaP3 paper vs recommended",
     settings=nav_grid([
         *((f"{label} sigma={s:g}", method, _fixed({"sigma": s}), NO_FEATURES)
-          for label, method in (("CEM", "cem"), ("CMA-ES", "cmaes")) for s in (1.0, 2.0, 4.0, 8.0)),
+          for label, method in (("CEM", "cem"), ("CMA-ES", "cmaes"), ("RS", "random"))
+          for s in (1.0, 2.0, 4.0, 8.0)),
         LAP3_ROW,
         ("LaP3 (recommended)", "lap3", _fixed(RECOMMENDED_LAP3), {}),
     ]),

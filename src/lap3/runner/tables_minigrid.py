@@ -24,8 +24,10 @@ _SOURCE = "appendix, table {}: mean return over 256 trials"
 
 
 def method_preset(method: str) -> dict[str, Any]:
-    """The paper's options of ``method`` on the MiniGrid tasks (:mod:`lap3.optimizers.presets`)."""
-    return preset("paper", method, "minigrid").method
+    """The paper's options of ``method`` on the MiniGrid tasks (:mod:`lap3.optimizers.presets`),
+    with its planner options (LaP3: one candidate per selection, docs/protocol.md §5)."""
+    p = preset("paper", method, "minigrid")
+    return {**p.method, **p.planner}
 
 Row = tuple[str, str, Mapping[str, Any], Mapping[str, Any]]
 """``(row label, method, options, task kwargs)``."""

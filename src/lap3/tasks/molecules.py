@@ -187,6 +187,12 @@ class MoleculeObjective(GaussianPlan):
                         return out
         return out
 
+    def trial_artifacts(self, episode: Any, k: int = 5) -> dict[str, Any]:
+        """What the runner stores with a trial: ``top``, its ``k`` best distinct molecules as
+        ``[smiles, score]`` pairs (``lap3 report`` draws them)."""
+        hist = episode.result.history
+        return {"top": [[s, v] for s, v in self.top_molecules(hist.X, hist.values, k)]}
+
     def save_episode(self, episode: Any, path: str | Path, k: int = 12) -> Path:
         """The run's ``k`` best distinct molecules: a picture grid for ``.png``, else one
         ``SMILES score`` line each."""
