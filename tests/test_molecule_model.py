@@ -65,6 +65,20 @@ def test_a_few_batches_lower_the_loss(tiny: tuple[object, Path]) -> None:
     assert losses[-10:].mean() < 0.8 * losses[:5].mean()
 
 
+def test_word_dropout_hides_the_decoders_previous_tokens(tiny: tuple[object, Path]) -> None:
+    """Dropped input tokens become padding (zero embedding); BOS is always kept."""
+    model = tiny[0].model  # type: ignore[attr-defined]
+    ids = torch.tensor([[5, 6, 7, 2, 0], [8, 2, 0, 0, 0]])
+    z = torch.randn(2, model.cfg.latent, generator=torch.Generator().manual_seed(0))
+    with torch.no_grad():
+        plain = model.decode_logits(z, ids)
+        torch.testing.assert_close(model.decode_logits(z, ids, 0.0), plain)
+        all_dropped = model.decode_logits(z, ids, 1.0 - 1e-9)
+        torch.testing.assert_close(all_dropped, model.decode_logits(z, torch.zeros_like(ids)))
+        torch.testing.assert_close(all_dropped[:, 0], plain[:, 0])  # the BOS step is unchanged
+        assert not torch.allclose(all_dropped[:, 1:], plain[:, 1:])
+
+
 def test_numpy_decoder_matches_torch_and_is_deterministic(tiny: tuple[object, Path]) -> None:
     res, path = tiny
     dec = Decoder.load(path)

@@ -56,21 +56,29 @@ class SelfiesVAE(nn.Module):
         h = torch.cat([h[0], h[1]], dim=1)
         return self.mu(h), self.logvar(h)
 
-    def decode_logits(self, z: torch.Tensor, ids: torch.Tensor) -> torch.Tensor:
-        """Teacher-forced logits (B, T, V): step t sees the token before it (BOS at t = 0)."""
+    def decode_logits(self, z: torch.Tensor, ids: torch.Tensor, word_dropout: float = 0.0
+                      ) -> torch.Tensor:
+        """Teacher-forced logits (B, T, V): step t sees the token before it (BOS at t = 0).
+        ``word_dropout``: the share of those previous tokens (BOS apart) replaced by padding,
+        whose embedding is zero, so that the decoder must lean on z (Bowman et al., 2016)."""
         bos = torch.full((ids.shape[0], 1), 1, dtype=ids.dtype, device=ids.device)
         prev = torch.cat([bos, ids[:, :-1]], dim=1)
+        if word_dropout > 0:
+            drop = torch.rand(prev.shape) < word_dropout
+            drop[:, 0] = False
+            prev = prev.masked_fill(drop, 0)
         x = torch.cat([self.embed(prev), z[:, None, :].expand(-1, ids.shape[1], -1)], dim=2)
         h0 = torch.tanh(self.init_h(z))[None]
         y, _ = self.dec(x, h0)
         return self.out(y)
 
-    def loss(self, ids: torch.Tensor, beta: float) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def loss(self, ids: torch.Tensor, beta: float, word_dropout: float = 0.0
+             ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """(total, reconstruction, KL), each averaged over the batch; padding after EOS is not
         scored."""
         mu, logvar = self.encode(ids)
         z = mu + torch.randn_like(mu) * torch.exp(0.5 * logvar)
-        logits = self.decode_logits(z, ids)
+        logits = self.decode_logits(z, ids, word_dropout)
         # score every position up to and including EOS (the first pad after it is not a token)
         mask = torch.cumsum((ids == 2).long(), dim=1) - (ids == 2).long() == 0
         ce = nn.functional.cross_entropy(logits.transpose(1, 2), ids, reduction="none")

@@ -35,8 +35,9 @@ class TrainConfig:
     max_len: int = 72
     batch: int = 256
     lr: float = 1e-3
-    beta: float = 1.0
+    beta: float = 0.25
     anneal: float = 0.4
+    word_dropout: float = 0.2
     minutes: float = 50.0
     max_steps: int | None = None
     seed: int = 0
@@ -44,8 +45,8 @@ class TrainConfig:
     eval_prior: int = 10_000
     eval_heldout: int = 2_000
     embed: int = 48
-    enc_hidden: int = 256
-    dec_hidden: int = 384
+    enc_hidden: int = 192
+    dec_hidden: int = 256
 
 
 @dataclass
@@ -106,7 +107,7 @@ def train(cfg: TrainConfig, smiles: list[str], progress: bool = False) -> TrainR
             beta = cfg.beta * min(1.0, step / max(1.0, cfg.anneal * steps_est))
             ids = data[batch]
             ids = ids[:, : int((ids != 0).sum(dim=1).max())]  # trim the batch's common padding
-            loss, rec, kl = model.loss(ids, beta)
+            loss, rec, kl = model.loss(ids, beta, cfg.word_dropout)
             opt.zero_grad()
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
@@ -178,6 +179,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--batch", type=int, default=d.batch)
     ap.add_argument("--lr", type=float, default=d.lr)
     ap.add_argument("--beta", type=float, default=d.beta, help="final KL weight")
+    ap.add_argument("--word-dropout", type=float, default=d.word_dropout,
+                    help="share of the decoder's input tokens dropped in training")
     ap.add_argument("--seed", type=int, default=d.seed)
     ap.add_argument("--dec-hidden", type=int, default=d.dec_hidden, help="decoder GRU width")
     ap.add_argument("--enc-hidden", type=int, default=d.enc_hidden, help="encoder GRU width")
@@ -188,10 +191,11 @@ def main(argv: list[str] | None = None) -> None:
     for name in ("molecules", "batch", "threads", "dec_hidden", "enc_hidden"):
         if getattr(a, name) < 1:
             ap.error(f"--{name.replace('_', '-')}: expected a positive integer, got {getattr(a, name)}")
-    if a.minutes <= 0 or a.lr <= 0 or a.beta < 0:
-        ap.error("--minutes and --lr must be > 0, --beta >= 0")
+    if a.minutes <= 0 or a.lr <= 0 or a.beta < 0 or not 0 <= a.word_dropout < 1:
+        ap.error("--minutes and --lr must be > 0, --beta >= 0, --word-dropout in [0, 1)")
     cfg = TrainConfig(molecules=a.molecules, batch=a.batch, lr=a.lr, beta=a.beta, minutes=a.minutes,
-                      max_steps=a.max_steps, seed=a.seed, threads=a.threads, dec_hidden=a.dec_hidden,
+                      max_steps=a.max_steps, seed=a.seed, threads=a.threads,
+                      word_dropout=a.word_dropout, dec_hidden=a.dec_hidden,
                       enc_hidden=a.enc_hidden)
     out = Path(__file__).parent / "weights" / "selfies_vae.npz" if a.ship else Path(a.out)
     from lap3.molecules.decoder import Decoder
