@@ -154,7 +154,7 @@ def test_store_unique_and_trace_roundtrip(tmp_path: Path) -> None:
         st.add_trial("e", "k", 2, **kw)  # type: ignore[arg-type]
         assert st.failures("e") == []
         rec = st.records("e")[0]
-        assert set(rec.versions) == {"lap3", "numpy", "scipy", "sklearn", "cma"}
+        assert set(rec.versions) == {"lap3", "numpy", "scipy", "sklearn", "cma", "rdkit"}
         assert rec.config == {"seed": 0} and rec.nfev == 5
     con = sqlite3.connect(path)
     assert con.execute("PRAGMA journal_mode").fetchone()[0] == "wal"

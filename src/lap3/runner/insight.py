@@ -21,6 +21,7 @@ import numpy as np
 
 from lap3.optimizers.lap3 import LaP3
 from lap3.runner.experiments import Experiment
+from lap3.runner.records import TrialRecord
 from lap3.runner.report import _import_matplotlib, _slug
 from lap3.runner.rerun import (
     Rerun,
@@ -29,7 +30,7 @@ from lap3.runner.rerun import (
     job_from_record,
     rerun_trial,
 )
-from lap3.runner.store import ResultStore, TrialRecord
+from lap3.runner.store import ResultStore
 from lap3.space import FloatArray
 from lap3.tasks.registry import make_task
 

@@ -21,7 +21,8 @@ from typing import Any
 import numpy as np
 
 from lap3.runner.experiments import Experiment, Reference
-from lap3.runner.store import ResultStore, TrialRecord
+from lap3.runner.records import TrialRecord
+from lap3.runner.store import ResultStore
 from lap3.space import FloatArray
 
 MISSING = "—"

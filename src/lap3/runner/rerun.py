@@ -31,7 +31,7 @@ from lap3.runner.execute import (
     run_trial_with_optimizer,
 )
 from lap3.runner.experiments import Setting
-from lap3.runner.store import TrialRecord
+from lap3.runner.records import TrialRecord
 
 LAP3_METHODS = ("lap3", "lamcts")
 """Methods whose optimiser partitions its samples (a ``.tree`` and a ``.latent_map``)."""
