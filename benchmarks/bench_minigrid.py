@@ -114,6 +114,22 @@ def table(rows: list[dict[str, Any]], methods: list[str], tasks: list[str], budg
     print("n = " + ", ".join(f"{m}: {sum(r['method'] == m for r in rows)}" for m in methods))
 
 
+def paired(rows: list[dict[str, Any]], methods: list[str], tasks: list[str], against: str) -> None:
+    """Each method's paired difference of return from ``against`` (same tasks and seeds)."""
+    by = {(r["task"], r["method"], r["seed"]): r["return"] for r in rows}
+    print(f"\npaired difference of return from {against} (mean ± s.e. over shared seeds)")
+    for m in methods:
+        if m == against:
+            continue
+        cells = []
+        for t in tasks:
+            d = np.array([v - by[(t, against, s)] for (tt, mm, s), v in by.items()
+                          if tt == t and mm == m and (t, against, s) in by])
+            se = d.std(ddof=1) / np.sqrt(len(d)) if len(d) > 1 else 0.0
+            cells.append(f"{'—':>18s}" if not len(d) else f"{d.mean():+8.2f}±{se:5.2f}".rjust(18))
+        print(f"{m:16s}" + "".join(cells))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--seeds", type=int, default=64)
@@ -131,6 +147,7 @@ def main() -> None:
                     help="copy these labels' trials from an older records file, after re-running "
                          "--verify of each and finding them unchanged (e.g. the peers' rows)")
     ap.add_argument("--verify", type=int, default=3, help="trials re-run per label with --reuse")
+    ap.add_argument("--against", default="lap3", help="label of the paired differences")
     args = ap.parse_args()
     if args.speed:
         from bench_minigrid_speed import speed
@@ -150,8 +167,10 @@ def main() -> None:
     jobs = [(t, m, s) for s in seeds for t in tasks for m in methods if (t, m, s) not in have]
     if not args.table:
         rows += run_missing(one, jobs, out, args.workers, (args.budget,))
-    table([r for r in rows if r["seed"] in seeds and r["budget"] == args.budget], methods, tasks,
-          args.budget)
+    rows = [r for r in rows if r["seed"] in seeds and r["budget"] == args.budget]
+    table(rows, methods, tasks, args.budget)
+    if args.against in methods:
+        paired(rows, methods, tasks, args.against)
 
 
 if __name__ == "__main__":
