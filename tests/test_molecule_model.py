@@ -114,3 +114,30 @@ def test_latent_task_scores_the_decoded_molecules(tiny: tuple[object, Path]) -> 
     assert feats is None and task.partition_latent == "x"
     with pytest.raises(FileNotFoundError, match="missing"):
         MoleculeObjective("qed", weights=str(path.with_name("other.npz")))
+
+
+def test_the_shipped_model_loads_offline_and_decodes_diverse_molecules(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The weights in the package load and decode with no network (sockets refused), and its
+    card's figures are those of the weights: validity and uniqueness re-measured on 500 prior
+    samples agree with the card's (measured on 10,000) within sampling error."""
+    import socket
+
+    def no_network(*a: object, **k: object) -> None:
+        raise OSError("network disabled in this test")
+
+    monkeypatch.setattr(socket, "socket", no_network)
+    monkeypatch.setattr(socket, "create_connection", no_network)
+    dec = Decoder.load()
+    card = dec.card
+    assert dec.latent_dim == 32 and card["model"]["latent"] == 32
+    m = card["metrics"]
+    assert set(m) >= {"validity", "uniqueness", "novelty", "reconstruction"}
+    z = np.random.default_rng(123).standard_normal((500, 32))
+    smiles = dec.smiles(z)
+    assert smiles == dec.smiles(z.copy())  # deterministic
+    canon_ok = [Chem.MolToSmiles(mol) for s in smiles if s and (mol := Chem.MolFromSmiles(s))]
+    validity, uniqueness = len(canon_ok) / 500, len(set(canon_ok)) / max(1, len(canon_ok))
+    assert abs(validity - m["validity"]) < 0.05
+    assert uniqueness >= m["uniqueness"] - 0.05  # fewer samples: at least as unique
+    assert uniqueness > 0.5  # the latent carries information (no posterior collapse)

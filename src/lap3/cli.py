@@ -362,8 +362,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("report", formatter_class=fmt, help="print an experiment's table, plot",
                        description="Print the paper-style table of stored results and write "
-                                   "best-so-far plots (PNG) and optionally a CSV of trials.",
-                       epilog="example:\n  lap3 report synthetic --csv synthetic.csv")
+                                   "best-so-far plots (PNG) and optionally a CSV of trials. "
+                                   "Molecule experiments also draw each cell's best molecules "
+                                   "(COLUMN-ROW-molecules.png).",
+                       epilog="examples:\n  lap3 report synthetic --csv synthetic.csv\n"
+                              "  lap3 report table9 --out lap3_out/table9")
     p.add_argument("experiment", metavar="EXPERIMENT", help="experiment name (see `lap3 list`)")
     p.add_argument("--db", default=DEFAULT_DB, help=f"results database (default ./{DEFAULT_DB})")
     p.add_argument("--out", default=None, metavar="DIR",
