@@ -26,10 +26,8 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import numpy as np  # noqa: E402
 
 from _trials import load_rows, run_missing  # noqa: E402
+from lap3.molecules.objectives import OBJECTIVES  # noqa: E402  (qed, plogp, then the 7 MPOs)
 
-OBJECTIVES = ("qed", "plogp", "osimertinib", "fexofenadine", "ranolazine", "perindopril",
-              "amlodipine", "sitagliptin", "zaleplon")
-"""Default objectives (lap3.molecules.objectives.OBJECTIVES, in the issue's order)."""
 TABLES = {
     "9": ("random", "cem", "cmaes", "lamcts", "nevergrad", "lap3", "lap3-rec"),
     "15": ("lap3", "lap3-mean"),
@@ -172,11 +170,9 @@ def main() -> None:
     args = ap.parse_args()
     objectives = args.objectives.split(",")
     methods = args.methods.split(",") if args.methods else list(TABLES[args.table])
-    from lap3.molecules.objectives import OBJECTIVES as KNOWN
-
     for o in objectives:
-        if o not in KNOWN:
-            raise SystemExit(f"--objectives: unknown {o!r}; choose from {', '.join(KNOWN)}")
+        if o not in OBJECTIVES:
+            raise SystemExit(f"--objectives: unknown {o!r}; choose from {', '.join(OBJECTIVES)}")
     for m in methods:
         try:
             method_options(m)  # fail early on a bad label

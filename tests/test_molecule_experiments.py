@@ -10,7 +10,7 @@ import numpy as np
 from PIL import Image
 from rdkit import Chem
 
-from lap3.molecules.objectives import score
+from lap3.molecules.objectives import OBJECTIVES, score
 from lap3.runner import ResultStore, get_experiment, run_experiment, write_plots
 from lap3.runner.execute import Job, run_trial
 from lap3.runner.experiments import Setting
@@ -19,7 +19,8 @@ from lap3.runner.experiments import Setting
 def test_molecule_tables_use_the_paper_budgets_and_preset() -> None:
     t9 = get_experiment("table9")
     assert t9.rows == ["RS", "CEM", "CMA-ES", "LaMCTS", "NGOpt", "LaP3"]
-    assert t9.columns[:2] == ["qed", "plogp"] and len(t9.columns) == 9
+    assert t9.columns == list(OBJECTIVES)  # every objective, by the names the tasks take
+    assert {s.task for s in t9.settings} == {f"mol-{o}" for o in OBJECTIVES}
     budgets = {s.column: s.budget for s in t9.settings}
     assert budgets["qed"] == 1000 and set(budgets.values()) == {1000, 4000}
     lap3 = dict(next(s for s in t9.settings if s.row == "LaP3").options)

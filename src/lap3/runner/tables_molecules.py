@@ -16,9 +16,10 @@ from lap3.optimizers.presets import preset
 from lap3.runner.experiments import Experiment, Reference, Setting, register_experiment
 from lap3.tasks.molecules import BUDGETS, OTHER_BUDGET, PREFIX
 
-MOLECULE_OBJECTIVES = ("qed", "plogp", "osimertinib", "fexofenadine", "ranolazine",
-                       "perindopril", "amlodipine", "sitagliptin", "zaleplon")
-"""The columns: QED (as the paper), penalised logP, and seven GuacaMol MPOs in place of the
+MOLECULE_OBJECTIVES = ("qed", "plogp", "osimertinib_mpo", "fexofenadine_mpo", "ranolazine_mpo",
+                       "perindopril_mpo", "amlodipine_mpo", "sitagliptin_mpo", "zaleplon_mpo")
+"""The columns (:data:`lap3.molecules.objectives.OBJECTIVES`, written out so that registering
+the tables needs no RDKit): QED (as the paper), penalised logP, and seven GuacaMol MPOs in place of the
 paper's DRD2, HIV and SARS, whose oracles need model files (docs/tasks.md §11)."""
 MOLECULE_TRIALS = 16
 
