@@ -110,7 +110,8 @@ def table(rows: list[dict[str, Any]], methods: list[str], objectives: list[str],
             walls += [r["wall"] for r in rs]
             cells.append(f"{mu:9.4f}±{se:6.4f}".rjust(17))
         print(f"{m:16s}" + "".join(cells) + (f"{np.median(walls):9.1f}" if walls else ""))
-    print("n = " + ", ".join(f"{m}: {sum(k[1] == m for k in by)}" for m in methods))
+    print("trials (" + ", ".join(objectives) + "): "
+          + ", ".join(f"{m}: {sum(k[1] == m and k[0] in objectives for k in by)}" for m in methods))
     if against in methods:
         print(f"\npaired difference from {against} (method − {against}, same seeds; mean ± s.e.)")
         for m in methods:
