@@ -71,7 +71,7 @@ def test_help_and_list(capsys: pytest.CaptureFixture[str]) -> None:
     assert code == 0 and "examples:" in out and "lap3 bench" in out
     for cmd in ("minimize", "bench", "report"):
         code, out, _ = run(capsys, cmd, "--help")
-        assert code == 0 and "example:" in out
+        assert code == 0 and ("example:" in out or "examples:" in out)
     code, out, _ = run(capsys, "list")
     assert code == 0
     assert "random" in out and "ackley" in out and "synthetic-small" in out and "toy" in out
