@@ -79,9 +79,8 @@ def one(objective: str, label: str, seed: int, weights: str | None = None) -> di
         task_opts["weights"] = weights
     ep = run_episode(f"mol-{objective}{suffix}", method, preset=None, seed=seed, options=opts,
                      task_options=task_opts, batch_size=batch)
-    hist = ep.result.history
-    top = ep.task_object.top_molecules(hist.X, hist.values, 5)
-    vals = np.asarray(hist.values, dtype=float)
+    top = ep.task_object.trial_artifacts(ep)["top"]  # what the runner stores with a trial
+    vals = np.asarray(ep.result.history.values, dtype=float)
     return {"objective": objective, "method": label, "seed": seed, "budget": int(len(vals)),
             "best": float(np.max(vals)), "top": top, "wall": ep.wall_s,
             "scored": float(np.mean(vals > WORST[objective]))}
@@ -139,20 +138,14 @@ def table(rows: list[dict[str, Any]], methods: list[str], objectives: list[str],
 
 def pictures(rows: list[dict[str, Any]], methods: list[str], objectives: list[str], folder: Path) -> None:
     """One PNG per objective and method: the best distinct molecules over all its runs."""
-    from lap3.molecules.pictures import draw_molecules
+    from lap3.molecules.pictures import draw_best
 
     folder.mkdir(parents=True, exist_ok=True)
     for o in objectives:
         for m in methods:
-            pool: dict[str, float] = {}
-            for r in rows:
-                if r["objective"] == o and r["method"] == m:
-                    for s, v in r["top"]:
-                        pool[s] = max(v, pool.get(s, -np.inf))
-            if pool:
-                top = sorted(pool.items(), key=lambda kv: -kv[1])[:12]
-                path = draw_molecules([s for s, _ in top], [v for _, v in top],
-                                      folder / f"{o}_{m}.png", title=f"{o}, {m}")
+            pairs = [p for r in rows if r["objective"] == o and r["method"] == m for p in r["top"]]
+            path = draw_best(pairs, folder / f"{o}_{m}.png", title=f"{o}, {m}")
+            if path is not None:
                 print(f"wrote {path}")
 
 

@@ -3,11 +3,25 @@ drawer; no other imaging library)."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from pathlib import Path
+from typing import Any
 
 PANEL = 250
 """Pixels per molecule (square panels)."""
+
+
+def draw_best(pairs: Iterable[Sequence[Any]], path: str | Path, title: str = "",
+              k: int = 12) -> Path | None:
+    """Draw the ``k`` best distinct molecules among ``(smiles, score)`` pairs pooled from
+    several runs (each at its best score), best first; None when there are none."""
+    pool: dict[str, float] = {}
+    for smiles, score in pairs:
+        pool[smiles] = max(float(score), pool.get(smiles, float("-inf")))
+    if not pool:
+        return None
+    top = sorted(pool.items(), key=lambda kv: -kv[1])[:k]
+    return draw_molecules([m for m, _ in top], [v for _, v in top], path, title=title)
 
 
 def draw_molecules(smiles: Sequence[str], scores: Sequence[float] | None, path: str | Path,

@@ -296,29 +296,21 @@ def write_plots(experiment: Experiment, store: ResultStore, outdir: str | Path) 
     return written
 
 
-MOLECULES_PER_GRID = 12
-
-
 def _molecule_grids(experiment: Experiment, store: ResultStore, outdir: Path) -> list[Path]:
     """``COLUMN-ROW-molecules.png`` per cell whose trials stored molecules (artifact ``top``):
     the cell's best distinct molecules over all its trials, an RDKit grid."""
-    pools: dict[tuple[str, str], dict[str, float]] = {}
+    pools: dict[tuple[str, str], list[Any]] = {}
     for r in store.records(experiment.name, with_trace=False):
-        for smiles, score in r.artifacts.get("top", []):
-            pool = pools.setdefault((r.column, r.row), {})
-            pool[smiles] = max(float(score), pool.get(smiles, -np.inf))
+        if r.artifacts.get("top"):
+            pools.setdefault((r.column, r.row), []).extend(r.artifacts["top"])
     if not pools:
         return []
-    from lap3.molecules.pictures import draw_molecules
+    from lap3.molecules.pictures import draw_best
 
-    written = []
-    for (col, row), pool in sorted(pools.items()):
-        top = sorted(pool.items(), key=lambda kv: -kv[1])[:MOLECULES_PER_GRID]
-        outdir.mkdir(parents=True, exist_ok=True)
-        written.append(draw_molecules([m for m, _ in top], [v for _, v in top],
-                                      outdir / f"{_slug(col)}-{_slug(row)}-molecules.png",
-                                      title=f"{col}, {row}"))
-    return written
+    outdir.mkdir(parents=True, exist_ok=True)
+    return [p for (col, row), pairs in sorted(pools.items())
+            if (p := draw_best(pairs, outdir / f"{_slug(col)}-{_slug(row)}-molecules.png",
+                               title=f"{col}, {row}")) is not None]
 
 
 def _success_bars(experiment: Experiment, store: ResultStore, outdir: Path, figure_cls: Any,

@@ -19,7 +19,7 @@ A task family is one module with its task class(es) plus one line in
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 from lap3.space import Space
 
@@ -77,11 +77,16 @@ class DrawsPath(Protocol):
 
 class GaussianPlan:
     """``dim`` and ``space`` of a planning task whose plans are ``horizon * action_dim``
-    coordinates under an N(0, sigma0^2 I) prior (a mixin; the class sets the three fields)."""
+    coordinates under an N(0, sigma0^2 I) prior (a mixin: the class provides ``sigma0`` and
+    ``horizon`` and ``action_dim``, as fields or properties)."""
 
-    horizon: int
-    action_dim: int
     sigma0: float
+    if TYPE_CHECKING:
+        @property
+        def horizon(self) -> int: ...
+
+        @property
+        def action_dim(self) -> int: ...
 
     @property
     def dim(self) -> int:

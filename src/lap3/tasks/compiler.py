@@ -26,7 +26,8 @@ from typing import Any, ClassVar
 import numpy as np
 
 from lap3.envs.compiler.passes import N_PASSES, TRAJECTORY_LENGTH, flags
-from lap3.space import FloatArray, Space, as_sequences
+from lap3.space import FloatArray, as_sequences
+from lap3.tasks.base import GaussianPlan
 
 PREFIX = "compiler-"
 LATENTS = ("features", "none")
@@ -37,7 +38,7 @@ BUDGET = 50
 
 
 @dataclass(eq=False)
-class CompilerObjective:
+class CompilerObjective(GaussianPlan):
     """One program's phase-ordering problem as a planning task and a batched objective.
 
     Attributes:
@@ -89,16 +90,6 @@ class CompilerObjective:
 
             self._env = CompilerEnv(self.program, cache_dir=self.cache_dir, timeout_s=self.timeout_s)
         return self._env
-
-    @property
-    def dim(self) -> int:
-        """Size of a plan: 45 * 46."""
-        return self.horizon * self.action_dim
-
-    @property
-    def space(self) -> Space:
-        """Unbounded, prior N(0, sigma0^2 I) over the logits."""
-        return Space.gaussian(0.0, self.sigma0, dim=self.dim)
 
     @property
     def partition_latent(self) -> str:

@@ -24,7 +24,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from lap3.space import FloatArray, Space, as_sequences
+from lap3.space import FloatArray, as_sequences
+from lap3.tasks.base import GaussianPlan
 
 SIGMA_INIT = 1.0
 """Prior standard deviation of every logit (the authors' sigma_init off MiniWorld)."""
@@ -41,7 +42,7 @@ ABLATIONS: dict[str, dict[str, Any]] = {
 
 
 @dataclass(eq=False)
-class MiniGridObjective:
+class MiniGridObjective(GaussianPlan):
     """A MiniGrid episode as a batched objective over logits and as a planning task.
 
     Attributes:
@@ -82,16 +83,6 @@ class MiniGridObjective:
         from lap3.envs import minigrid_tasks as mt
 
         return int(mt.TASKS[self.task].max_steps)
-
-    @property
-    def dim(self) -> int:
-        """Size of x: H * 6."""
-        return self.horizon * self.action_dim
-
-    @property
-    def space(self) -> Space:
-        """Unbounded, prior N(0, sigma0^2 I)."""
-        return Space.gaussian(0.0, self.sigma0, dim=self.dim)
 
     def initial_state(self) -> None:
         """Rollouts always start from the episode's start (a snapshot taken after the reset)."""

@@ -30,7 +30,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from lap3.space import FloatArray, Space, as_sequences
+from lap3.space import FloatArray, as_sequences
+from lap3.tasks.base import GaussianPlan
 
 NAV_TASKS = ("MazeS3", "FourRooms", "SelectObj")
 SIGMA_INIT = 8.0
@@ -52,7 +53,7 @@ def _check_task(task: str) -> str:
 
 
 @dataclass(eq=False)
-class NavObjective:
+class NavObjective(GaussianPlan):
     """A navigation episode as a batched objective and as a planning task.
 
     Use :func:`nav_objective` to build one. Calling it maximises nothing by itself: values are
@@ -106,16 +107,6 @@ class NavObjective:
     def horizon(self) -> int:
         """Episode length H."""
         return int(self.layout.horizon)
-
-    @property
-    def dim(self) -> int:
-        """Size of x: H * 2."""
-        return self.horizon * self.action_dim
-
-    @property
-    def space(self) -> Space:
-        """The search space (unbounded, Gaussian prior)."""
-        return Space.gaussian(0.0, self.sigma0, dim=self.dim)
 
     def initial_state(self) -> Any:
         """The episode's state at t = 0."""
