@@ -36,7 +36,8 @@ TABLES = {
 """Rows of each table. ``nevergrad`` is NGOpt in the latent (the peer a user would pick);
 ``lap3-rec`` is lap3's recommended preset (values normalised, 20 candidates per ask). Modifiers:
 ``-mean`` (UCB on the node's mean), ``-fp`` (partition on the molecule's Morgan fingerprint),
-``-strings`` (the string space), ``-cp<c>``, ``-batch<n>``."""
+``-strings`` (the string space), ``-cp<c>``, ``-batch<n>``, and ``-<option>=<value>`` for any
+LaP3Config field (e.g. ``lap3-rec-sigma_min=0``)."""
 PAPER_QED = {"lap3": 0.916}
 """The paper's best QED of LaP3 at 1000 queries (table 9; hgraph2graph's latent)."""
 
@@ -49,6 +50,9 @@ def method_options(label: str) -> tuple[str, dict[str, Any], dict[str, Any], int
     p = preset("paper", base, "molecules")
     opts, task_opts = dict(p.method), dict(p.task)
     batch = p.planner.get("batch_size")
+    if base == "lap3" and "rec" in mods:  # the other modifiers ride on it, in any order
+        rec = preset("recommended", "lap3", "molecules")
+        opts, batch = dict(rec.method), rec.planner.get("batch_size")
     suffix = ""
     for m in mods:
         if m == "strings":
@@ -58,15 +62,30 @@ def method_options(label: str) -> tuple[str, dict[str, Any], dict[str, Any], int
         elif base == "lap3" and m == "fp":
             task_opts["latent"] = "fingerprint"
         elif base == "lap3" and m == "rec":
-            rec = preset("recommended", "lap3", "molecules")
-            opts, batch = dict(rec.method), rec.planner.get("batch_size")
+            pass
         elif base == "lap3" and m.startswith("cp") and m[2:].replace(".", "").isdigit():
             opts["cp"] = float(m[2:])
         elif m.startswith("batch") and m[5:].isdigit():
             batch = int(m[5:])
+        elif base == "lap3" and "=" in m:
+            key, _, value = m.partition("=")
+            opts[key] = _literal(value)
         else:
             raise ValueError(f"label {label!r}: unknown modifier {m!r}")
     return base, opts, task_opts, (None if batch is None else int(batch)), suffix
+
+
+def _literal(text: str) -> Any:
+    """``"0.5"`` -> 0.5, ``"3"`` -> 3, ``"true"`` -> True, anything else the string itself."""
+    low = text.lower()
+    if low in ("true", "false"):
+        return low == "true"
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
 
 
 def one(objective: str, label: str, seed: int, weights: str | None = None) -> dict[str, Any]:
@@ -152,6 +171,8 @@ def pictures(rows: list[dict[str, Any]], methods: list[str], objectives: list[st
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--seeds", type=int, default=16)
+    ap.add_argument("--first-seed", type=int, default=0,
+                    help="seeds first-seed .. first-seed + seeds - 1 (e.g. held-out tuning seeds)")
     ap.add_argument("--objectives", default=",".join(OBJECTIVES))
     ap.add_argument("--table", default="9", choices=sorted(TABLES), help="which table's rows")
     ap.add_argument("--methods", default=None, help="labels (default: the table's rows)")
@@ -175,11 +196,12 @@ def main() -> None:
     out = Path(args.out)
     rows = load_rows(out)
     have = {(r["objective"], r["method"], r["seed"]) for r in rows}
-    jobs = [(o, m, s) for s in range(args.seeds) for o in objectives for m in methods
+    seeds = range(args.first_seed, args.first_seed + args.seeds)
+    jobs = [(o, m, s) for s in seeds for o in objectives for m in methods
             if (o, m, s) not in have]
     if not args.report:
         rows += run_missing(one, jobs, out, args.workers, extra=(args.weights,))
-    rows = [r for r in rows if r["seed"] < args.seeds]
+    rows = [r for r in rows if r["seed"] in seeds]
     table(rows, methods, objectives, args.against)
     if args.pictures:
         pictures(rows, methods, objectives, Path(args.pictures))
