@@ -18,7 +18,7 @@ from lap3.runner.experiments import Setting
 
 def test_molecule_tables_use_the_paper_budgets_and_preset() -> None:
     t9 = get_experiment("table9")
-    assert t9.rows == ["RS", "CEM", "CMA-ES", "LaMCTS", "NGOpt", "LaP3"]
+    assert t9.rows == ["RS", "CEM", "CMA-ES", "LaMCTS", "NGOpt", "LaP3", "LaP3 (recommended)"]
     assert t9.columns == list(OBJECTIVES)  # every objective, by the names the tasks take
     assert {s.task for s in t9.settings} == {f"mol-{o}" for o in OBJECTIVES}
     budgets = {s.column: s.budget for s in t9.settings}
@@ -26,6 +26,11 @@ def test_molecule_tables_use_the_paper_budgets_and_preset() -> None:
     lap3 = dict(next(s for s in t9.settings if s.row == "LaP3").options)
     assert lap3["cp"] == 0.5 and lap3["batch_size"] == 1 and lap3["grow_leaves"] is True
     assert t9.reference_for("LaP3", "qed").mean == 0.916  # type: ignore[union-attr]
+    rec = dict(next(s for s in t9.settings if s.row == "LaP3 (recommended)").options)
+    # lap3's molecule preset: normalised values with a small Cp, no step-size floor, leaves
+    # of 50, lap3's own code choices and one batch of candidates per selection
+    assert (rec["cp"], rec["sigma_min"], rec["leaf_size"], rec["normalize"]) == (0.02, 0.0, 50, True)
+    assert "batch_size" not in rec and "grow_leaves" not in rec
     t20 = get_experiment("table20")
     assert {s.task for s in t20.settings if s.column == "qed"} == {"mol-qed", "mol-qed-strings"}
     t15 = get_experiment("table15")

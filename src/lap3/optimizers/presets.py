@@ -73,6 +73,13 @@ the held-out program (docs/tasks.md §10; the returns are fractions of the -O0 c
 MOLECULE_CP = 0.5
 """The paper's Cp on the molecule tasks (appendix H.3)."""
 
+RECOMMENDED_MOLECULE_LAP3: dict[str, Any] = dict(cp=0.02, sigma_min=0.0, leaf_size=50)
+"""lap3's LaP3 on the molecule tasks, on top of :data:`RECOMMENDED_PLANNING_LAP3`: a small Cp
+(on normalised values), no step-size floor (the warm start takes the spread of the leaf's best)
+and leaves of 50. Chosen on held-out seeds (100-107) of QED and osimertinib MPO among 17
+settings (docs/protocol.md §5); on those seeds Cp 0.5 -> 0.02 moved osimertinib MPO from
+0.776 to 0.808, ahead of CEM (0.798) and NGOpt (0.805), while QED stayed at 0.943."""
+
 PAPER_PLANNER: dict[str, Any] = {"batch_size": 1}
 """The paper's LaP3 plans with one candidate per selection and evaluation (authors' code)."""
 
@@ -133,8 +140,9 @@ def lap3_options(name: str, family: str = "synthetic", task: str | None = None) 
     if name == "recommended" and family == "nav":
         return {**RECOMMENDED_PLANNING_LAP3, "latent": "features"}
     if family == "molecules":
-        base = PAPER_LAP3 if name == "paper" else RECOMMENDED_PLANNING_LAP3
-        return {**base, "latent": "features", "cp": MOLECULE_CP}
+        if name == "paper":
+            return {**PAPER_LAP3, "latent": "features", "cp": MOLECULE_CP}
+        return {**RECOMMENDED_PLANNING_LAP3, "latent": "features", **RECOMMENDED_MOLECULE_LAP3}
     if family == "compiler":
         if name == "paper":
             return {**PAPER_LAP3, "latent": "features", **COMPILER_LAP3}

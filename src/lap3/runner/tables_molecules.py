@@ -42,6 +42,10 @@ def molecule_grid(rows: Sequence[Row], objectives: Sequence[str] = MOLECULE_OBJE
 
 
 LAP3_ROW = _row("LaP3", "lap3")
+_REC = preset("recommended", "lap3", "molecules")
+LAP3_RECOMMENDED_ROW: Row = ("LaP3 (recommended)", "lap3", {**_REC.method, **_REC.planner},
+                             dict(_REC.task), "")
+"""lap3's own preset beside the paper's (Cp 0.02 on normalised values, 20 candidates per ask)."""
 BASELINE_ROWS = (_row("RS", "random"), _row("CEM", "cem"), _row("CMA-ES", "cmaes"),
                  _row("LaMCTS", "lamcts"), _row("NGOpt", "nevergrad"))
 PAPER_QED = (Reference("LaP3", "qed", 0.916),)
@@ -58,7 +62,7 @@ def _register(name: str, description: str, rows: Sequence[Row], table: int | Non
 
 
 _register("table9", "Molecular design in a VAE latent, appendix table 9 (best score per run)",
-          [*BASELINE_ROWS, LAP3_ROW], table=9)
+          [*BASELINE_ROWS, LAP3_ROW, LAP3_RECOMMENDED_ROW], table=9)
 _register("table15", "Molecular design: max vs mean UCB, appendix table 15 (best score)",
           [_row("LaP3-mean", "lap3", node_value="mean"), LAP3_ROW], table=15)
 _register("table20", "Molecular design with vs without the learned latent (SELFIES strings), "
