@@ -75,7 +75,9 @@ def test_molecule_labels_map_to_the_paper_preset_and_its_variants() -> None:
     _, opts, _, batch, _ = bench_molecules.method_options("lap3-rec")
     assert opts["normalize"] is True and batch is None
     assert bench_molecules.method_options("nevergrad")[2] == {"latent": "none"}
-    _, opts, _, _, _ = bench_molecules.method_options("lap3-sigma_min=0-persist=true-sampler=turbo-rec")
+    label = "lap3-sigma_min=0-persist=true-sampler=turbo-rec-leaf_size=30"
+    _, opts, _, _, _ = bench_molecules.method_options(label)
+    assert isinstance(opts["leaf_size"], int) and opts["leaf_size"] == 30  # a config's int field
     assert opts["sigma_min"] == 0 and opts["persist"] is True and opts["sampler"] == "turbo"
     assert opts["normalize"] is True  # the option rides on the recommended preset
     with pytest.raises(ValueError, match="unknown modifier 'fast'"):

@@ -25,6 +25,7 @@ from lap3.partition.split import SplitConfig, split_node, two_means
 from lap3.partition.tree import Node, PartitionTree
 from lap3.partition.ucb import select_leaf, ucb_scores
 from lap3.samplers import CMAESSampler, LeafContext
+from lap3.samplers.cmaes import warm_start
 
 from .conftest import ackley
 
@@ -485,3 +486,24 @@ def test_values_told_after_a_rebuild_credit_nothing():
     opt.tell(Xc, ackley(Xc))
     leaf = after[opt.last_path[-1].path]
     assert _snapshot(opt.tree)[opt.last_path[-1].path][0] == leaf[0] + 1
+
+
+def test_diagonal_warm_start_steps_each_coordinate_by_its_own_spread_worked_by_hand():
+    # best two of three (utility 3, 2): (0, 0, 0) and (2, 0, 0.5). Log weights ln 2.5 - ln 1 and
+    # ln 2.5 - ln 2, i.e. 0.8040 and 0.1960; per-coordinate stds (1, 0, 0.25), mean spread 5/12,
+    # so the agreed coordinate gets the floor 1e-3 * 5/12.
+    X = np.array([[0.0, 0.0, 0.0], [2.0, 0.0, 0.5], [10.0, 10.0, 10.0]])
+    util = np.array([3.0, 2.0, 1.0])
+    w1 = math.log(2.5) / (math.log(2.5) + math.log(1.25))
+    mean, step = warm_start(X, util, top_k=2, sigma_mult=2.0, sigma_min=0.0,
+                            fallback_sigma=1.0, rule="diagonal")
+    np.testing.assert_allclose(mean, [2 * (1 - w1), 0.0, 0.5 * (1 - w1)], rtol=1e-12)
+    np.testing.assert_allclose(step, [2.0, 2 * 1e-3 * 5 / 12, 0.5], rtol=1e-12)
+    _, floored = warm_start(X, util, 2, 1.0, 0.3, 1.0, rule="diagonal")
+    np.testing.assert_allclose(floored, [1.0, 0.3, 0.3], rtol=1e-12)  # sigma_min per coordinate
+    s = CMAESSampler(Space.gaussian(np.zeros(3), 1.0), np.random.default_rng(0), top_k=2,
+                     sigma_mult=2.0, persist=False, warm_start="diagonal")
+    ctx = LeafContext(key=(0,), epoch=0, indices=np.arange(3), X=X, utility=util, region=None,
+                      holds_best=True)
+    draws, _ = s.propose(ctx, 20_000)
+    np.testing.assert_allclose(draws.std(0), step, rtol=0.03)

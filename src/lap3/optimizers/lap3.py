@@ -96,7 +96,9 @@ class LaP3Config:
             ``"recombine"`` (lap3: mean = their log-weighted recombination) or ``"cma"`` (the
             authors': a pycma run started at their mean is told them as one generation, so the
             mean is pycma's weighted mean of the best half and the step size has had one
-            adaptation; :func:`lap3.samplers.cmaes.warm_start`).
+            adaptation) or ``"diagonal"`` (lap3: the recombination's mean with a step per
+            coordinate, the best samples' spread along it, as CEM fits its elites;
+            :func:`lap3.samplers.cmaes.warm_start`).
         grow_leaves: Append every told sample to the leaf it was proposed from and the leaf's
             ancestors until the next rebuild, so later warm starts in that leaf see it (the
             authors' back-propagation); False: a leaf keeps the samples it held at build time.

@@ -158,8 +158,11 @@ class CMAStream:
                 del self._gens[g]
 
 
-WARM_STARTS = ("recombine", "cma")
+WARM_STARTS = ("recombine", "cma", "diagonal")
 """Warm-start rules of a fresh CMA-ES in a leaf (see :func:`warm_start`)."""
+DIAGONAL_FLOOR = 1e-3
+"""``rule="diagonal"``: no coordinate's step falls below this fraction of the mean spread, so
+a coordinate on which the leaf's best agree still moves a little (CEM's ``min_std``)."""
 
 
 def _cma_told(top: FloatArray, sigma0: float) -> tuple[FloatArray, float]:
@@ -196,7 +199,7 @@ def _cma_told(top: FloatArray, sigma0: float) -> tuple[FloatArray, float]:
 
 def warm_start(X: FloatArray, utility: FloatArray, top_k: int, sigma_mult: float,
                sigma_min: float, fallback_sigma: float,
-               rule: str = "recombine") -> tuple[FloatArray, float]:
+               rule: str = "recombine") -> tuple[FloatArray, float | FloatArray]:
     """Mean and step size from the leaf's best samples (docs/algorithm.md §6).
 
     sigma0 = max(sigma_min, mean per-coordinate std of the best <= ``top_k`` samples) *
@@ -205,7 +208,10 @@ def warm_start(X: FloatArray, utility: FloatArray, top_k: int, sigma_mult: float
     mean with sigma0 and population k is told them as one generation (:func:`_cma_told`): the
     mean is the weighted mean of the best k // 2 and the step size sigma0 after one step-size
     adaptation (0.9855 sigma0 for 20 samples in 432 dimensions). The first covariance update
-    (weight ~1e-4 there) is left out: candidates are N(mean, step^2 I).
+    (weight ~1e-4 there) is left out: candidates are N(mean, step^2 I). ``rule="diagonal"``
+    (lap3, CEM's elite fit inside the leaf): the recombination's mean, and per coordinate i the
+    step max(sigma_min, std_i, DIAGONAL_FLOOR * spread) * sigma_mult (a vector), so candidates
+    are N(mean, diag(step^2)).
     """
     order = np.argsort(-utility, kind="stable")[: max(1, top_k)]
     top = X[order]
@@ -220,6 +226,9 @@ def warm_start(X: FloatArray, utility: FloatArray, top_k: int, sigma_mult: float
         raise ValueError(f"warm_start: expected one of {', '.join(map(repr, WARM_STARTS))}, got {rule!r}")
     w = np.log(k + 0.5) - np.log(np.arange(1, k + 1))
     w /= w.sum()
+    if rule == "diagonal" and k >= 2:
+        per = np.maximum(mean_std(top)[1], DIAGONAL_FLOOR * spread)
+        return w @ top, np.maximum(sigma_min, per) * sigma_mult
     return w @ top, sigma0
 
 
@@ -340,9 +349,10 @@ class CMAESSampler:
                 mean, sigma = self.space.x0, self.space.sigma0 * self.sigma_mult
             elif self.first_wide:
                 # Centred on the best leaf, but as wide as the prior: a global first run.
-                sigma = max(sigma, self.space.sigma0 * self.sigma_mult)
+                sigma = np.maximum(sigma, self.space.sigma0 * self.sigma_mult)
         best_local = int(np.argmax(ctx.utility))
-        cma = CMAStream(mean, sigma, self.rng, self.space, popsize=self.popsize)
+        # a persistent run starts isotropic (a diagonal warm start's mean step)
+        cma = CMAStream(mean, float(np.mean(sigma)), self.rng, self.space, popsize=self.popsize)
         sid = self._next_id
         self._next_id += 1
         anchor = int(ctx.indices[best_local])
