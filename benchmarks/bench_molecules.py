@@ -44,6 +44,7 @@ PAPER_QED = {"lap3": 0.916}
 
 def method_options(label: str) -> tuple[str, dict[str, Any], dict[str, Any], int | None, str]:
     """(registered method, options, task options, candidates per ask, space suffix) of a label."""
+    from lap3.cli import parse_option
     from lap3.optimizers.presets import preset
 
     base, *mods = label.split("-")
@@ -62,30 +63,20 @@ def method_options(label: str) -> tuple[str, dict[str, Any], dict[str, Any], int
         elif base == "lap3" and m == "fp":
             task_opts["latent"] = "fingerprint"
         elif base == "lap3" and m == "rec":
-            pass
+            pass  # applied before the loop
         elif base == "lap3" and m.startswith("cp") and m[2:].replace(".", "").isdigit():
             opts["cp"] = float(m[2:])
         elif m.startswith("batch") and m[5:].isdigit():
             batch = int(m[5:])
         elif base == "lap3" and "=" in m:
-            key, _, value = m.partition("=")
-            opts[key] = _literal(value)
+            try:
+                key, value = parse_option(m)  # as ``lap3 plan -o key=value`` reads it
+            except argparse.ArgumentTypeError as e:
+                raise ValueError(f"label {label!r}: {e}") from None
+            opts[key] = value
         else:
             raise ValueError(f"label {label!r}: unknown modifier {m!r}")
     return base, opts, task_opts, (None if batch is None else int(batch)), suffix
-
-
-def _literal(text: str) -> Any:
-    """``"0.5"`` -> 0.5, ``"3"`` -> 3, ``"true"`` -> True, anything else the string itself."""
-    low = text.lower()
-    if low in ("true", "false"):
-        return low == "true"
-    for kind in (int, float):
-        try:
-            return kind(text)
-        except ValueError:
-            pass
-    return text
 
 
 def one(objective: str, label: str, seed: int, weights: str | None = None) -> dict[str, Any]:

@@ -28,8 +28,8 @@ Row = tuple[str, str, Mapping[str, Any], Mapping[str, Any], str]
 
 
 def _row(label: str, method: str, suffix: str = "", task: Mapping[str, Any] | None = None,
-         **extra: Any) -> Row:
-    p = preset("paper", method, "molecules")
+         name: str = "paper", **extra: Any) -> Row:
+    p = preset(name, method, "molecules")
     return (label, method, {**p.method, **p.planner, **extra}, {**p.task, **(task or {})}, suffix)
 
 
@@ -42,9 +42,7 @@ def molecule_grid(rows: Sequence[Row], objectives: Sequence[str] = MOLECULE_OBJE
 
 
 LAP3_ROW = _row("LaP3", "lap3")
-_REC = preset("recommended", "lap3", "molecules")
-LAP3_RECOMMENDED_ROW: Row = ("LaP3 (recommended)", "lap3", {**_REC.method, **_REC.planner},
-                             dict(_REC.task), "")
+LAP3_RECOMMENDED_ROW = _row("LaP3 (recommended)", "lap3", name="recommended")
 """lap3's own preset beside the paper's (Cp 0.02 on normalised values, 20 candidates per ask)."""
 BASELINE_ROWS = (_row("RS", "random"), _row("CEM", "cem"), _row("CMA-ES", "cmaes"),
                  _row("LaMCTS", "lamcts"), _row("NGOpt", "nevergrad"))

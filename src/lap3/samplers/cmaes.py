@@ -216,7 +216,8 @@ def warm_start(X: FloatArray, utility: FloatArray, top_k: int, sigma_mult: float
     order = np.argsort(-utility, kind="stable")[: max(1, top_k)]
     top = X[order]
     k = top.shape[0]
-    spread = float(mean_std(top)[1].mean()) if k >= 2 else 0.0  # no overflow near 1e308
+    std = mean_std(top)[1] if k >= 2 else np.zeros(top.shape[1])  # no overflow near 1e308
+    spread = float(std.mean())
     if spread <= 0:
         spread = fallback_sigma
     sigma0 = max(sigma_min, spread) * sigma_mult
@@ -227,7 +228,7 @@ def warm_start(X: FloatArray, utility: FloatArray, top_k: int, sigma_mult: float
     w = np.log(k + 0.5) - np.log(np.arange(1, k + 1))
     w /= w.sum()
     if rule == "diagonal" and k >= 2:
-        per = np.maximum(mean_std(top)[1], DIAGONAL_FLOOR * spread)
+        per = np.maximum(std, DIAGONAL_FLOOR * spread)
         return w @ top, np.maximum(sigma_min, per) * sigma_mult
     return w @ top, sigma0
 
