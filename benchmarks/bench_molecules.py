@@ -37,7 +37,7 @@ TABLES = {
 ``lap3-rec`` is lap3's recommended preset (values normalised, 20 candidates per ask). Modifiers:
 ``-mean`` (UCB on the node's mean), ``-fp`` (partition on the molecule's Morgan fingerprint),
 ``-strings`` (the string space), ``-cp<c>``, ``-batch<n>``, and ``-<option>=<value>`` for any
-LaP3Config field (e.g. ``lap3-rec-sigma_min=0``)."""
+option of the method (e.g. ``lap3-rec-sigma_min=0``, ``cmaes-popsize=14``)."""
 PAPER_QED = {"lap3": 0.916}
 """The paper's best QED of LaP3 at 1000 queries (table 9; hgraph2graph's latent)."""
 
@@ -68,7 +68,7 @@ def method_options(label: str) -> tuple[str, dict[str, Any], dict[str, Any], int
             opts["cp"] = float(m[2:])
         elif m.startswith("batch") and m[5:].isdigit():
             batch = int(m[5:])
-        elif base == "lap3" and "=" in m:
+        elif "=" in m:
             try:
                 key, value = parse_option(m)  # as ``lap3 plan -o key=value`` reads it
             except argparse.ArgumentTypeError as e:

@@ -207,6 +207,38 @@ def test_cmaes_sigma_and_popsize_options() -> None:
     assert opt.stream.n_generations == 1
 
 
+@pytest.mark.parametrize("dim,batch,expected", [(32, 20, 20), (432, 20, 20), (32, 5, 15),
+                                                 (10, 1, 10), (5, 100, 100), (432, 8, 24)])
+def test_batch_popsize_is_the_multiple_of_the_batch_nearest_pycmas_default(dim, batch, expected):
+    import cma
+
+    from lap3.samplers.cmaes import batch_popsize
+
+    default = cma.CMAEvolutionStrategy(np.zeros(dim), 1.0, {"verbose": -9}).popsize  # oracle
+    assert batch_popsize(dim, batch) == expected
+    assert expected % batch == 0 and (expected == batch or abs(expected - default) <= batch / 2)
+    assert batch_popsize(dim, batch, popsize=7) == 7
+
+
+def test_cmaes_fits_its_population_to_the_batch_so_each_batch_is_one_generation() -> None:
+    sp = Space.gaussian(np.zeros(32), 1.0)
+    opt = CMAES(sp, seed=0)
+    assert opt.batch_hint == 14  # pycma's default, until the first ask says otherwise
+    for k in range(4):  # each batch is one whole generation, told before the next is drawn
+        X = opt.ask(20)
+        opt.tell(X, sphere(X))
+        assert opt.stream.popsize == 20 and opt.stream.n_generations == k + 1
+    fixed = CMAES(sp, seed=0, popsize=14)  # an explicit population is kept
+    X = fixed.ask(20)
+    fixed.tell(X, sphere(X))
+    assert fixed.stream.popsize == 14 and fixed.stream.n_generations == 1
+    lap = make_optimizer("lap3", sp, seed=0, n_init=20, persist=True)
+    X = lap.ask(20)
+    lap.tell(X, sphere(X))
+    X = lap.ask(20)
+    assert {s.cma.popsize for s in lap.sampler.streams.values()} == {20}
+
+
 @pytest.mark.parametrize("dim", [3, 30])
 def test_voo_local_samples_lie_in_the_best_cell(dim: int) -> None:
     rng = np.random.default_rng(dim)

@@ -80,6 +80,8 @@ def test_molecule_labels_map_to_the_paper_preset_and_its_variants() -> None:
     assert isinstance(opts["leaf_size"], int) and opts["leaf_size"] == 30  # a config's int field
     assert opts["sigma_min"] == 0 and opts["persist"] is True and opts["sampler"] == "turbo"
     assert opts["normalize"] is True  # the option rides on the recommended preset
+    _, opts, _, _, _ = bench_molecules.method_options("cmaes-popsize=14")
+    assert opts == {"sigma": 1.0, "popsize": 14}  # a baseline's option, on its paper preset
     with pytest.raises(ValueError, match="unknown modifier 'fast'"):
         bench_molecules.method_options("cmaes-fast")
 

@@ -14,7 +14,7 @@ import numpy as np
 
 from lap3._checks import check_config_fields
 from lap3.base import IntArray, Optimizer
-from lap3.samplers.cmaes import CMAStream
+from lap3.samplers.cmaes import CMAStream, batch_popsize
 from lap3.space import FloatArray
 
 MAX_DOUBLINGS = 10
@@ -29,7 +29,9 @@ class CMAESConfig:
 
     Attributes:
         sigma: Initial step size; None uses the space's ``sigma0``.
-        popsize: Population size of the first run; None uses pycma's 4 + 3 ln D.
+        popsize: Population size of the first run; None: the multiple of the first ask's size
+            nearest pycma's 4 + 3 ln D (:func:`lap3.samplers.cmaes.batch_popsize`), so that no
+            batch straddles two generations.
         restarts: Restart a stopped run from a random point with double the population (IPOP).
     """
 
@@ -69,6 +71,7 @@ class CMAES(Optimizer):
         self.n_restarts = 0
         self.stream = self._make_stream(self.space.x0, self.config.popsize)
         self._base_popsize = self.stream.popsize
+        self._fitted = self.config.popsize is not None  # population fitted to the batch yet
         self._stopped = False
         self._ticket: dict[int, tuple[int, _Id]] = {}
         self._gens: dict[tuple[int, int], dict[int, int]] = {}  # (run, gen) -> member -> row
@@ -91,6 +94,12 @@ class CMAES(Optimizer):
         self._gens.clear()  # partial generations of the replaced run
 
     def _ask(self, n: int, tickets: IntArray) -> FloatArray:
+        if not self._fitted:  # the first ask sets the population (the run has drawn nothing)
+            self._fitted = True
+            popsize = batch_popsize(self.space.dim, n)
+            if popsize != self.stream.popsize:
+                self.stream = self._make_stream(self.space.x0, popsize)
+                self._base_popsize = popsize
         if self._stopped and self.config.restarts:
             self._restart()
         X, ids = self.stream.ask(n)

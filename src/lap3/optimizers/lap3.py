@@ -90,7 +90,8 @@ class LaP3Config:
         turbo_batch: Candidates per TuRBO Thompson-sampling batch.
         persist: Keep CMA-ES runs alive across selections and rebuilds (lap3) or restart
             each selection (authors).
-        popsize: CMA-ES population (None: 4 + 3 ln D).
+        popsize: CMA-ES population of persistent runs (None: the multiple of the ask's size
+            nearest 4 + 3 ln D, so that no batch straddles two generations).
         top_k: Samples for the warm start (authors: 20).
         warm_start: How a fresh CMA-ES starts from the leaf's best ``top_k`` samples:
             ``"recombine"`` (lap3: mean = their log-weighted recombination) or ``"cma"`` (the

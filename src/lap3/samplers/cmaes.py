@@ -24,6 +24,24 @@ from lap3.samplers.base import LeafContext, _in_region
 from lap3.space import FloatArray, Space
 
 
+def batch_popsize(dim: int, batch: int, popsize: int | None = None) -> int:
+    """The population of a CMA-ES asked ``batch`` candidates at a time: ``popsize`` if given,
+    else the multiple of ``batch`` nearest pycma's default 4 + floor(3 ln D) (at least ``batch``).
+
+    With a population that is not a multiple of the batch, a batch straddles two generations:
+    the next generation is sampled before the current one is told, from the old mean and step
+    size, so every update acts on stale samples. lap3 therefore fits the population to the batch
+    (as nevergrad sizes it by its workers). On osimertinib MPO in the molecule VAE's latent
+    (D = 32, 20 per ask, seeds 100-105) the default 14 gave 0.789 and 20 gave 0.814
+    (docs/protocol.md §2).
+    """
+    if popsize is not None:
+        return int(popsize)
+    default = 4 + int(3 * np.log(max(1, int(dim))))
+    b = max(1, int(batch))
+    return b * max(1, int(round(default / b)))
+
+
 class CMAStream:
     """One CMA-ES run whose candidates are asked and told in arbitrary batch sizes.
 
@@ -262,7 +280,8 @@ class CMAESSampler:
     Args:
         space: The search space.
         rng: The sampler's random stream.
-        popsize: CMA-ES population (None: 4 + 3 ln D).
+        popsize: CMA-ES population of a persistent run (None: the multiple of the ask's size
+            nearest 4 + 3 ln D, :func:`batch_popsize`).
         top_k: Samples used for the warm start (authors: 20).
         sigma_mult: Multiplier of the warm-start step size.
         sigma_min: Floor of the warm-start step size (authors: 1 for their unbounded tasks).
@@ -317,7 +336,7 @@ class CMAESSampler:
         if self.persist:
             sid = self._leaf_stream.get(ctx.key)
             if sid is None or sid not in self.streams or self.streams[sid].cma.stopped():
-                sid = self._match_or_create(ctx)
+                sid = self._match_or_create(ctx, n)
                 if sid is not None:
                     self._leaf_stream[ctx.key] = sid
         if sid is None:
@@ -330,7 +349,7 @@ class CMAESSampler:
         X, ids = self.streams[sid].cma.ask(n)
         return X, [(sid, i) for i in ids]
 
-    def _match_or_create(self, ctx: LeafContext) -> int | None:
+    def _match_or_create(self, ctx: LeafContext, n: int) -> int | None:
         for dead in [k for k, s in self.streams.items() if s.cma.stopped()]:
             del self.streams[dead]
         if self.streams:
@@ -353,7 +372,8 @@ class CMAESSampler:
                 sigma = np.maximum(sigma, self.space.sigma0 * self.sigma_mult)
         best_local = int(np.argmax(ctx.utility))
         # a persistent run starts isotropic (a diagonal warm start's mean step)
-        cma = CMAStream(mean, float(np.mean(sigma)), self.rng, self.space, popsize=self.popsize)
+        popsize = batch_popsize(self.space.dim, n, self.popsize)  # no batch over two generations
+        cma = CMAStream(mean, float(np.mean(sigma)), self.rng, self.space, popsize=popsize)
         sid = self._next_id
         self._next_id += 1
         anchor = int(ctx.indices[best_local])
