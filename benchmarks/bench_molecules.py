@@ -146,6 +146,37 @@ def table(rows: list[dict[str, Any]], methods: list[str], objectives: list[str],
                   f"paper's LaP3 {PAPER_QED['lap3']}")
 
 
+def markdown(rows: list[dict[str, Any]], methods: list[str], objectives: list[str],
+             names: dict[str, str] | None = None) -> str:
+    """The table as Markdown, one row per objective and one column per method: the best score
+    per run, mean ± s.e. over the stored seeds (n in brackets where it differs from the most
+    common count), the highest mean in bold."""
+    names = names or {}
+    by = {(r["objective"], r["method"], r["seed"]): r["best"] for r in rows}
+    lines = ["| objective | " + " | ".join(names.get(m, m) for m in methods) + " |",
+             "|---|" + "---|" * len(methods)]
+    counts = [sum(1 for k in by if k[:2] == (o, m)) for o in objectives for m in methods]
+    usual = max(set(counts), key=counts.count) if counts else 0
+    for o in objectives:
+        stats = {}
+        for m in methods:
+            v = np.array([b for k, b in by.items() if k[:2] == (o, m)])
+            if len(v):
+                stats[m] = (*_mean_se(v), len(v))
+        top = max(stats, key=lambda m: stats[m][0]) if stats else None
+        cells = []
+        for m in methods:
+            if m not in stats:
+                cells.append("—")
+                continue
+            mu, se, n = stats[m]
+            digits = 2 if abs(mu) >= 2 else 4
+            cell = f"{mu:.{digits}f} ± {se:.{digits}f}" + (f" (n={n})" if n != usual else "")
+            cells.append(f"**{cell}**" if m == top else cell)
+        lines.append(f"| {o} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def pictures(rows: list[dict[str, Any]], methods: list[str], objectives: list[str], folder: Path) -> None:
     """One PNG per objective and method: the best distinct molecules over all its runs."""
     from lap3.molecules.pictures import draw_best
@@ -173,6 +204,8 @@ def main() -> None:
     ap.add_argument("--out", default="benchmarks/results/molecules.jsonl")
     ap.add_argument("--report", action="store_true", help="print the stored trials' table only")
     ap.add_argument("--pictures", default=None, help="folder for the best molecules' PNG grids")
+    ap.add_argument("--markdown", action="store_true",
+                    help="also print the table as Markdown (objectives by methods)")
     args = ap.parse_args()
     objectives = args.objectives.split(",")
     methods = args.methods.split(",") if args.methods else list(TABLES[args.table])
@@ -194,6 +227,8 @@ def main() -> None:
         rows += run_missing(one, jobs, out, args.workers, extra=(args.weights,))
     rows = [r for r in rows if r["seed"] in seeds]
     table(rows, methods, objectives, args.against)
+    if args.markdown:
+        print("\n" + markdown(rows, methods, objectives))
     if args.pictures:
         pictures(rows, methods, objectives, Path(args.pictures))
 

@@ -99,3 +99,20 @@ def test_molecule_table_pairs_seeds(capsys: pytest.CaptureFixture[str]) -> None:
     assert "0.7725±0.1013" in mean_line  # all four seeds
     assert "-0.1000±0.0577" in paired_line  # differences -0.1, 0, -0.2: mean -0.1, s.e. 0.1/sqrt(3)
     assert "best qed: 0.9900 (random, seed 3)" in out
+
+
+def test_molecule_markdown_table_has_mean_se_and_the_best_in_bold() -> None:
+    def row(o: str, m: str, s: int, best: float) -> dict[str, Any]:
+        return {"objective": o, "method": m, "seed": s, "best": best, "wall": 1.0, "top": []}
+
+    rows = [row("qed", "lap3", s, v) for s, v in enumerate([0.9, 0.8, 0.7])]
+    rows += [row("qed", "cem", s, v) for s, v in enumerate([0.95, 0.85, 0.75])]
+    rows += [row("plogp", "lap3", s, v) for s, v in enumerate([20.0, 10.0, 30.0])]
+    rows += [row("plogp", "cem", s, v) for s, v in enumerate([4.0, 6.0])]
+    md = bench_molecules.markdown(rows, ["lap3", "cem"], ["qed", "plogp"], {"cem": "CEM"})
+    lines = md.splitlines()
+    assert lines[0] == "| objective | lap3 | CEM |"
+    # s.e. of (0.9, 0.8, 0.7): 0.1 / sqrt(3) = 0.0577; CEM's mean is higher, so it is bold
+    assert lines[2] == "| qed | 0.8000 ± 0.0577 | **0.8500 ± 0.0577** |"
+    # plogP has two digits; the two-seed cell says its count (s.e. of (4, 6): 1)
+    assert lines[3] == "| plogp | **20.00 ± 5.77** | 5.00 ± 1.00 (n=2) |"
