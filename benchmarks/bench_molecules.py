@@ -38,6 +38,9 @@ TABLES = {
 ``-mean`` (UCB on the node's mean), ``-fp`` (partition on the molecule's Morgan fingerprint),
 ``-strings`` (the string space), ``-cp<c>``, ``-batch<n>``, and ``-<option>=<value>`` for any
 option of the method (e.g. ``lap3-rec-sigma_min=0``, ``cmaes-popsize=14``)."""
+NAMES = {"lap3-rec": "LaP³, recommended", "lap3": "LaP³, paper preset", "nevergrad": "NGOpt",
+         "cem": "CEM", "cmaes": "CMA-ES", "random": "RS", "lamcts": "LaMCTS"}
+"""Column names of ``--markdown`` (other labels are printed as they are)."""
 PAPER_QED = {"lap3": 0.916}
 """The paper's best QED of LaP3 at 1000 queries (table 9; hgraph2graph's latent)."""
 
@@ -228,7 +231,7 @@ def main() -> None:
     rows = [r for r in rows if r["seed"] in seeds]
     table(rows, methods, objectives, args.against)
     if args.markdown:
-        print("\n" + markdown(rows, methods, objectives))
+        print("\n" + markdown(rows, methods, objectives, NAMES))
     if args.pictures:
         pictures(rows, methods, objectives, Path(args.pictures))
 
