@@ -232,11 +232,13 @@ def test_cmaes_fits_its_population_to_the_batch_so_each_batch_is_one_generation(
     X = fixed.ask(20)
     fixed.tell(X, sphere(X))
     assert fixed.stream.popsize == 14 and fixed.stream.n_generations == 1
-    lap = make_optimizer("lap3", sp, seed=0, n_init=20, persist=True)
-    X = lap.ask(20)
-    lap.tell(X, sphere(X))
-    X = lap.ask(20)
-    assert {s.cma.popsize for s in lap.sampler.streams.values()} == {20}
+    for n_init in (20, 30):  # 30: the second ask is 10 initial points and 10 proposals
+        lap = make_optimizer("lap3", sp, seed=0, n_init=n_init, persist=True)
+        for _ in range(3):
+            X = lap.ask(20)
+            lap.tell(X, sphere(X))
+        # no run is sized to a share of a batch: each is the batch's population
+        assert {s.cma.popsize for s in lap.sampler.streams.values()} == {20}
 
 
 @pytest.mark.parametrize("dim", [3, 30])

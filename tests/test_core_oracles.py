@@ -403,6 +403,31 @@ def test_persistent_cma_run_starts_at_the_hand_computed_mean_and_step(m, top_k, 
     assert run.sigma == pytest.approx(sigma, rel=1e-12)
 
 
+def test_persistent_run_goes_on_when_another_leaf_ties_its_best_and_a_record_starts_a_new_one():
+    """Many samples can share the best value (latents decoding to one molecule); after a
+    rebuild the leaf holding one of them continues the run that reached the value."""
+    space = Space.gaussian(np.zeros(3), 1.0)
+    s = CMAESSampler(space, np.random.default_rng(0), persist=True)
+
+    def leaf(key: tuple[int, ...], rows: range, best: float) -> LeafContext:
+        rng = np.random.default_rng(len(key))
+        util = -np.abs(rng.normal(size=len(rows))) - 0.5
+        util[3] = best
+        return LeafContext(key=key, epoch=len(key), indices=np.asarray(rows),
+                           X=rng.normal(size=(len(rows), 3)), utility=util, region=None,
+                           holds_best=True)
+
+    _, toks = s.propose(leaf((0,), range(10), 1.0), 4)
+    first = toks[0][0]
+    s.on_rebuild()  # the run's anchor (row 3) is not in the next leaf, which ties its value
+    _, toks = s.propose(leaf((1, 0), range(10, 20), 1.0), 4)
+    assert {t[0] for t in toks} == {first} and len(s.streams) == 1
+    s.on_rebuild()  # a strictly better sample elsewhere is a new record: a new run starts there
+    _, toks = s.propose(leaf((1, 1, 0), range(20, 30), 2.0), 4)
+    assert toks[0][0] != first and len(s.streams) == 2
+    assert s.streams[toks[0][0]].anchor == 23
+
+
 def test_lap3_warm_starts_from_the_selected_leafs_best_samples():
     """Inside the optimiser: the first CMA-ES run starts from the walked leaf's own samples
     (those the leaf held at build time), with the sigma_min floor applied."""

@@ -342,7 +342,7 @@ class LaP3(Optimizer):
             else:
                 if self._needs_rebuild():
                     self.rebuild()  # step 2
-                out.append(self._propose(n - k, tickets[k:]))
+                out.append(self._propose(n - k, tickets[k:], partial=k > 0))
         return np.concatenate(out)
 
     def _walk(self) -> list[Node]:
@@ -353,8 +353,9 @@ class LaP3(Optimizer):
         return select_leaf(self.tree, self._select_rng, c.cp, c.node_value, c.ucb, shift, scale,
                            descend=c.descend)
 
-    def _propose(self, m: int, tickets: IntArray) -> FloatArray:
-        """``m`` candidates from the selected leaf or leaves (steps 3-4)."""
+    def _propose(self, m: int, tickets: IntArray, partial: bool = False) -> FloatArray:
+        """``m`` candidates from the selected leaf or leaves (steps 3-4); ``partial``: the ask's
+        other candidates are initial-design points."""
         assert self.tree is not None
         tree = self.tree
         groups: dict[tuple[int, ...], tuple[list[Node], int]] = {}
@@ -384,7 +385,7 @@ class LaP3(Optimizer):
             ctx = LeafContext(key=leaf.path, epoch=self._epoch, indices=rows,
                               X=self.store.X[rows], utility=util,
                               region=self._region_test(path),
-                              holds_best=bool(built.max() >= self._tree_best))
+                              holds_best=bool(built.max() >= self._tree_best), partial=partial)
             Xs, tokens = self.sampler.propose(ctx, count)  # step 4
             for tok in tokens:
                 self._ticket_info[int(tickets[j])] = (self._epoch, path, tok)

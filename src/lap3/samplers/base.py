@@ -32,6 +32,9 @@ class LeafContext:
         region: Tests whether candidate points lie in the leaf's region, or None when the
             latent is not computable from x (LaP3 on rollout features).
         holds_best: Whether the leaf held the best sample when the tree was built.
+        partial: Whether the ask also holds initial-design points, so that the sampler fills
+            only part of a batch (a persistent CMA-ES run is not started on such a share: its
+            population would be sized to the share, not to the batch).
     """
 
     key: tuple[int, ...]
@@ -41,6 +44,7 @@ class LeafContext:
     utility: FloatArray
     region: RegionTest | None
     holds_best: bool = False
+    partial: bool = False
 
 
 class InnerSampler(Protocol):

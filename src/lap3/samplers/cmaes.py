@@ -361,6 +361,16 @@ class CMAESSampler:
                 return int(min(cand, key=lambda k: (self.streams[int(k)].best_value, int(k))))
         if self.streams and not ctx.holds_best:
             return None
+        if self.streams:
+            # The leaf holds the best value. If a run has reached that value already, it goes
+            # on: many samples can share the best value (latents that decode to one molecule)
+            # and the tree spreads them over leaves, so matching by anchor alone would start a
+            # new run at every visit. A new run starts only at a new record.
+            owner = min(self.streams, key=lambda k: (self.streams[k].best_value, k))
+            if self.streams[owner].best_value <= -float(np.max(ctx.utility)):
+                return owner
+        if ctx.partial:
+            return None  # the rest of the batch is initial design: start the run at a full batch
         mean, sigma = warm_start(ctx.X, ctx.utility, self.top_k, self.sigma_mult,
                                  self.sigma_min, self.space.sigma0, self.warm_start)
         if self._next_id == 0:
