@@ -39,7 +39,8 @@ TABLES = {
 ``-strings`` (the string space), ``-cp<c>``, ``-batch<n>``, and ``-<option>=<value>`` for any
 option of the method (e.g. ``lap3-rec-sigma_min=0``, ``cmaes-popsize=14``)."""
 NAMES = {"lap3-rec": "LaP³, recommended", "lap3": "LaP³, paper preset", "nevergrad": "NGOpt",
-         "cem": "CEM", "cmaes": "CMA-ES", "random": "RS", "lamcts": "LaMCTS"}
+         "cem": "CEM", "cmaes": "CMA-ES", "random": "RS", "lamcts": "LaMCTS",
+         "lap3-rec-persist=true-first_from_prior=true-cp0": "LaP³, persistent, Cp 0"}
 """Column names of ``--markdown`` (other labels are printed as they are)."""
 PAPER_QED = {"lap3": 0.916}
 """The paper's best QED of LaP3 at 1000 queries (table 9; hgraph2graph's latent)."""
