@@ -156,17 +156,17 @@ def markdown(rows: list[dict[str, Any]], methods: list[str], objectives: list[st
     per run, mean ± s.e. over the stored seeds (n in brackets where it differs from the most
     common count), the highest mean in bold."""
     names = names or {}
-    by = {(r["objective"], r["method"], r["seed"]): r["best"] for r in rows}
+    best = {(r["objective"], r["method"], r["seed"]): r["best"] for r in rows}  # one per seed
+    scores: dict[tuple[str, str], list[float]] = {}
+    for (o, m, _), b in best.items():
+        scores.setdefault((o, m), []).append(b)
     lines = ["| objective | " + " | ".join(names.get(m, m) for m in methods) + " |",
              "|---|" + "---|" * len(methods)]
-    counts = [sum(1 for k in by if k[:2] == (o, m)) for o in objectives for m in methods]
+    counts = [len(scores.get((o, m), ())) for o in objectives for m in methods]
     usual = max(set(counts), key=counts.count) if counts else 0
     for o in objectives:
-        stats = {}
-        for m in methods:
-            v = np.array([b for k, b in by.items() if k[:2] == (o, m)])
-            if len(v):
-                stats[m] = (*_mean_se(v), len(v))
+        stats = {m: (*_mean_se(np.array(scores[(o, m)])), len(scores[(o, m)]))
+                 for m in methods if (o, m) in scores}
         top = max(stats, key=lambda m: stats[m][0]) if stats else None
         cells = []
         for m in methods:

@@ -409,16 +409,18 @@ def test_persistent_run_goes_on_when_another_leaf_ties_its_best_and_a_record_sta
     space = Space.gaussian(np.zeros(3), 1.0)
     s = CMAESSampler(space, np.random.default_rng(0), persist=True)
 
-    def leaf(key: tuple[int, ...], rows: range, best: float) -> LeafContext:
+    def leaf(key: tuple[int, ...], rows: range, best: float, holds_best: bool = True) -> LeafContext:
         rng = np.random.default_rng(len(key))
         util = -np.abs(rng.normal(size=len(rows))) - 0.5
         util[3] = best
         return LeafContext(key=key, epoch=len(key), indices=np.asarray(rows),
                            X=rng.normal(size=(len(rows), 3)), utility=util, region=None,
-                           holds_best=True)
+                           holds_best=holds_best)
 
     _, toks = s.propose(leaf((0,), range(10), 1.0), 4)
     first = toks[0][0]
+    _, toks = s.propose(leaf((1,), range(30, 40), 0.5, holds_best=False), 4)
+    assert toks == [None] * 4 and len(s.streams) == 1  # elsewhere: warm-start draws, no new run
     s.on_rebuild()  # the run's anchor (row 3) is not in the next leaf, which ties its value
     _, toks = s.propose(leaf((1, 0), range(10, 20), 1.0), 4)
     assert {t[0] for t in toks} == {first} and len(s.streams) == 1

@@ -359,9 +359,8 @@ class CMAESSampler:
             if here.any():
                 cand = sids[here]
                 return int(min(cand, key=lambda k: (self.streams[int(k)].best_value, int(k))))
-        if self.streams and not ctx.holds_best:
-            return None
-        if self.streams:
+            if not ctx.holds_best:
+                return None
             # The leaf holds the best value. If a run has reached that value already, it goes
             # on: many samples can share the best value (latents that decode to one molecule)
             # and the tree spreads them over leaves, so matching by anchor alone would start a
