@@ -34,13 +34,17 @@ TABLES = {
     "20": ("lap3", "lap3-strings", "random-strings", "cmaes-strings"),
 }
 """Rows of each table. ``nevergrad`` is NGOpt in the latent (the peer a user would pick);
-``lap3-rec`` is lap3's recommended preset (values normalised, 20 candidates per ask). Modifiers:
+``lap3-rec`` is lap3's recommended preset (one persistent CMA-ES run, restarts placed by the
+tree, 20 candidates per ask). Modifiers:
 ``-mean`` (UCB on the node's mean), ``-fp`` (partition on the molecule's Morgan fingerprint),
 ``-strings`` (the string space), ``-cp<c>``, ``-batch<n>``, and ``-<option>=<value>`` for any
 option of the method (e.g. ``lap3-rec-sigma_min=0``, ``cmaes-popsize=14``)."""
+OLD_REC = "lap3-rec-persist=false-first_from_prior=false-cp0.02-stall=0"
+"""The recommended preset before 2026-12-23 (Cp 0.02, a fresh warm start per selection)."""
 NAMES = {"lap3-rec": "LaP³, recommended", "lap3": "LaP³, paper preset", "nevergrad": "NGOpt",
          "cem": "CEM", "cmaes": "CMA-ES", "random": "RS", "lamcts": "LaMCTS",
-         "lap3-rec-persist=true-first_from_prior=true-cp0": "LaP³, persistent, Cp 0"}
+         OLD_REC: "LaP³, recommended until 2026-12-23", "lap3-rec-stall=0": "LaP³, no restarts",
+         "lap3-rec-restart=prior": "LaP³, restarts from the prior"}
 """Column names of ``--markdown`` (other labels are printed as they are)."""
 PAPER_QED = {"lap3": 0.916}
 """The paper's best QED of LaP3 at 1000 queries (table 9; hgraph2graph's latent)."""

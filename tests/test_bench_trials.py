@@ -74,6 +74,13 @@ def test_molecule_labels_map_to_the_paper_preset_and_its_variants() -> None:
     assert opts["node_value"] == "mean" and task["latent"] == "fingerprint" and suffix == "-strings"
     _, opts, _, batch, _ = bench_molecules.method_options("lap3-rec")
     assert opts["normalize"] is True and batch is None
+    # the stored records' labels keep their meaning: the preset before 2026-12-23 spelt out
+    _, old, _, _, _ = bench_molecules.method_options(
+        "lap3-rec-persist=false-first_from_prior=false-cp0.02-stall=0")
+    assert {k: old[k] for k in ("persist", "cp", "stall", "sigma_min", "leaf_size")} == {
+        "persist": False, "cp": 0.02, "stall": 0, "sigma_min": 0.0, "leaf_size": 50}
+    assert {k: opts[k] for k in ("persist", "first_from_prior", "cp", "stall")} == {
+        "persist": True, "first_from_prior": True, "cp": 0.0, "stall": 800}
     assert bench_molecules.method_options("nevergrad")[2] == {"latent": "none"}
     label = "lap3-sigma_min=0-persist=true-sampler=turbo-rec-leaf_size=30"
     _, opts, _, _, _ = bench_molecules.method_options(label)

@@ -20,7 +20,7 @@ import pytest
 from sklearn.cluster import KMeans
 from sklearn.svm import SVC
 
-from lap3 import Space, make_optimizer
+from lap3 import LaP3Config, Space, make_optimizer
 from lap3.partition.split import SplitConfig, split_node, two_means
 from lap3.partition.tree import Node, PartitionTree
 from lap3.partition.ucb import select_leaf, ucb_scores
@@ -403,11 +403,15 @@ def test_persistent_cma_run_starts_at_the_hand_computed_mean_and_step(m, top_k, 
     assert run.sigma == pytest.approx(sigma, rel=1e-12)
 
 
-def test_persistent_run_goes_on_when_another_leaf_ties_its_best_and_a_record_starts_a_new_one():
+@pytest.mark.parametrize("restart", ["leaf", "prior"])
+def test_persistent_run_goes_on_when_another_leaf_ties_its_best_and_a_record_starts_a_new_one(
+        restart):
     """Many samples can share the best value (latents decoding to one molecule); after a
-    rebuild the leaf holding one of them continues the run that reached the value."""
+    rebuild the leaf holding one of them continues the run that reached the value. A record
+    elsewhere starts a run from that leaf's warm start whatever the ``restart`` rule (which is
+    for runs started when no other is alive)."""
     space = Space.gaussian(np.zeros(3), 1.0)
-    s = CMAESSampler(space, np.random.default_rng(0), persist=True)
+    s = CMAESSampler(space, np.random.default_rng(0), persist=True, top_k=6, restart=restart)
 
     def leaf(key: tuple[int, ...], rows: range, best: float, holds_best: bool = True) -> LeafContext:
         rng = np.random.default_rng(len(key))
@@ -425,9 +429,68 @@ def test_persistent_run_goes_on_when_another_leaf_ties_its_best_and_a_record_sta
     _, toks = s.propose(leaf((1, 0), range(10, 20), 1.0), 4)
     assert {t[0] for t in toks} == {first} and len(s.streams) == 1
     s.on_rebuild()  # a strictly better sample elsewhere is a new record: a new run starts there
-    _, toks = s.propose(leaf((1, 1, 0), range(20, 30), 2.0), 4)
+    record = leaf((1, 1, 0), range(20, 30), 2.0)
+    _, toks = s.propose(record, 4)
     assert toks[0][0] != first and len(s.streams) == 2
     assert s.streams[toks[0][0]].anchor == 23
+    mean, sigma = warm_oracle(record.X, record.utility, 6, 1.0, 0.0)
+    np.testing.assert_allclose(s.streams[toks[0][0]].cma.mean, mean, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("restart", ["leaf", "wide", "prior"])
+def test_a_run_that_stalls_is_retired_and_the_restart_starts_where_the_rule_says(restart):
+    """``stall``: a run retires after that many of its candidates in a row failed to improve
+    its best; an improvement resets the count. The next run starts by the ``restart`` rule."""
+    space = Space.gaussian(np.full(3, 0.25), 0.7)
+    s = CMAESSampler(space, np.random.default_rng(0), popsize=4, top_k=5, persist=True,
+                     stall=8, restart=restart)
+    ctx = _leaf(3, 12)  # its best utility is > -3, so a value of 10 never improves on it
+    rows = iter(range(1000, 2000))
+
+    def tell(toks: list, values: list[float]) -> None:
+        s.observe(toks, np.array(values), np.array([next(rows) for _ in toks]))
+
+    _, toks = s.propose(ctx, 4)
+    first = toks[0][0]
+    tell(toks, [10.0] * 4)
+    _, toks = s.propose(ctx, 3)
+    tell(toks, [10.0, 10.0, -100.0])  # 6 without improvement, then a record: the count restarts
+    for _ in range(2):
+        _, toks = s.propose(ctx, 4)
+        assert {t[0] for t in toks} == {first}
+        tell(toks, [10.0] * 4)  # 4, then 8 in a row without improvement
+    assert s.n_retired == 0
+    _, toks = s.propose(ctx, 4)
+    assert toks[0][0] != first and first not in s.streams and s.n_retired == 1
+    run = s.streams[toks[0][0]].cma
+    mean, sigma = warm_oracle(ctx.X, ctx.utility, 5, 1.0, 0.0)
+    if restart == "prior":
+        mean = space.x0
+    if restart != "leaf":
+        sigma = 0.7
+    np.testing.assert_allclose(run.mean, mean, rtol=1e-12, atol=1e-12)
+    assert run.sigma == pytest.approx(sigma, rel=1e-12)
+
+
+def test_stall_and_restart_are_validated():
+    with pytest.raises(ValueError, match="stall"):
+        LaP3Config(stall=-1)
+    with pytest.raises(ValueError, match="restart"):
+        LaP3Config(restart="random")
+    with pytest.raises(ValueError, match="restart"):
+        CMAESSampler(Space.gaussian(np.zeros(2), 1.0), np.random.default_rng(0), restart="x")
+
+
+def test_without_stall_a_run_that_never_improves_goes_on():
+    s = CMAESSampler(Space.gaussian(np.zeros(3), 1.0), np.random.default_rng(0), popsize=4)
+    ctx = _leaf(3, 12)
+    _, toks = s.propose(ctx, 4)
+    for k in range(50):
+        s.observe(toks, np.full(4, 10.0), np.arange(4) + 4 * k + 100)
+        _, again = s.propose(ctx, 4)
+        assert {t[0] for t in again} == {toks[0][0]}
+        toks = again
+    assert s.n_retired == 0
 
 
 def test_lap3_warm_starts_from_the_selected_leafs_best_samples():

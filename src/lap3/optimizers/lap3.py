@@ -109,6 +109,10 @@ class LaP3Config:
         first_from_prior: Start the first CMA-ES run at the space's x0/sigma0, as a plain
             CMA-ES would (False: from the best leaf's samples, as the authors).
         first_wide: Give the first CMA-ES run at least the prior's step size sigma0.
+        stall: Retire a persistent CMA-ES run after this many of its candidates in a row
+            failed to improve its best (0: never); the walk's next leaf starts a new run.
+        restart: How runs after the first start: ``"leaf"`` (the leaf's warm start),
+            ``"wide"`` (its mean, the prior's sigma0) or ``"prior"`` (x0, sigma0).
         restrict_to_region: Reject candidates outside the leaf's region (LaMCTS); needs a
             latent computable from x.
         max_depth: Depth limit of the tree.
@@ -169,6 +173,8 @@ class LaP3Config:
     max_streams: int = 8
     first_from_prior: bool = False
     first_wide: bool = False
+    stall: int = 0
+    restart: str = "leaf"
     restrict_to_region: bool = False
     max_depth: int = 64
     max_leaves: int | None = None
@@ -225,7 +231,8 @@ class LaP3(Optimizer):
                                         sigma_mult=c.sigma_mult, sigma_min=c.sigma_min,
                                         persist=c.persist, max_streams=c.max_streams,
                                         first_from_prior=c.first_from_prior,
-                                        first_wide=c.first_wide, warm_start=c.warm_start)
+                                        first_wide=c.first_wide, warm_start=c.warm_start,
+                                        stall=c.stall, restart=c.restart)
         elif c.sampler == "turbo":
             self.sampler = TuRBOSampler(sspace, srng, batch=c.turbo_batch,
                                         max_regions=c.max_streams)

@@ -11,7 +11,7 @@ from lap3._checks import check_config_fields
 from lap3.latents import available_latents, is_latent_name
 from lap3.partition.tree import SPLIT_POLICIES
 from lap3.samplers.categorical import SCHEDULES
-from lap3.samplers.cmaes import WARM_STARTS
+from lap3.samplers.cmaes import RESTARTS, WARM_STARTS
 
 if TYPE_CHECKING:
     from lap3.optimizers.lap3 import LaP3Config
@@ -33,7 +33,7 @@ def check_lap3_config(cfg: LaP3Config) -> None:
                       ("max_depth", 1),
                       ("kmeans_restarts", 1), ("tree_max_samples", 16),
                       ("flow_layers", 1), ("flow_hidden", 1), ("flow_steps", 0),
-                      ("flow_max_samples", 2)):
+                      ("flow_max_samples", 2), ("stall", 0)):
         pos_int(name, low)
     for name in ("cp", "repartition_growth", "sigma_min", "value_weight"):
         v = getattr(cfg, name)
@@ -71,6 +71,9 @@ def check_lap3_config(cfg: LaP3Config) -> None:
     if cfg.warm_start not in WARM_STARTS:
         raise ValueError(f"warm_start: expected one of {', '.join(map(repr, WARM_STARTS))}, got "
                          f"{cfg.warm_start!r}")
+    if cfg.restart not in RESTARTS:
+        raise ValueError(f"restart: expected one of {', '.join(map(repr, RESTARTS))}, got "
+                         f"{cfg.restart!r}")
     if cfg.max_leaves is not None:
         pos_int("max_leaves", 1)
     if cfg.split_policy not in SPLIT_POLICIES:

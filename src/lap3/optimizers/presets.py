@@ -73,12 +73,17 @@ the held-out program (docs/tasks.md §10; the returns are fractions of the -O0 c
 MOLECULE_CP = 0.5
 """The paper's Cp on the molecule tasks (appendix H.3)."""
 
-RECOMMENDED_MOLECULE_LAP3: dict[str, Any] = dict(cp=0.02, sigma_min=0.0, leaf_size=50)
-"""lap3's LaP3 on the molecule tasks, on top of :data:`RECOMMENDED_PLANNING_LAP3`: a small Cp
-(on normalised values), no step-size floor (the warm start takes the spread of the leaf's best)
-and leaves of 50. Chosen on held-out seeds (100-107) of QED and osimertinib MPO among 17
-settings (docs/protocol.md §5); on those seeds Cp 0.5 -> 0.02 moved osimertinib MPO from
-0.776 to 0.808, ahead of CEM (0.798) and NGOpt (0.805), while QED stayed at 0.943."""
+RECOMMENDED_MOLECULE_LAP3: dict[str, Any] = dict(
+    cp=0.0, sigma_min=0.0, leaf_size=50, persist=True, first_from_prior=True, stall=800)
+"""lap3's LaP3 on the molecule tasks, on top of :data:`RECOMMENDED_PLANNING_LAP3`: one persistent
+CMA-ES run started at the prior (where a plain CMA-ES starts), the walk greedy on the node's
+maximum (Cp 0), and restarts placed by the tree: a run that has not improved in 800 candidates
+retires and the best leaf's warm start (no step-size floor, leaves of 50) starts the next
+(docs/algorithm.md §6). Chosen on held-out seeds 100-107 of zaleplon, sitagliptin,
+fexofenadine and ranolazine MPO among stall 0, 400, 800 and 1200 (and restarts from the leaf, the
+prior or the leaf's mean with the prior's step). Until 2026-12-23 the preset was Cp 0.02 without
+persistent runs (``lap3-rec-persist=false-first_from_prior=false-cp0.02-stall=0`` in the
+benchmark records)."""
 
 PAPER_PLANNER: dict[str, Any] = {"batch_size": 1}
 """The paper's LaP3 plans with one candidate per selection and evaluation (authors' code)."""

@@ -43,7 +43,8 @@ def molecule_grid(rows: Sequence[Row], objectives: Sequence[str] = MOLECULE_OBJE
 
 LAP3_ROW = _row("LaP3", "lap3")
 LAP3_RECOMMENDED_ROW = _row("LaP3 (recommended)", "lap3", name="recommended")
-"""lap3's own preset beside the paper's (Cp 0.02 on normalised values, 20 candidates per ask)."""
+"""lap3's own preset beside the paper's (one persistent CMA-ES run with restarts placed by the
+tree, 20 candidates per ask; :data:`lap3.optimizers.presets.RECOMMENDED_MOLECULE_LAP3`)."""
 BASELINE_ROWS = (_row("RS", "random"), _row("CEM", "cem"), _row("CMA-ES", "cmaes"),
                  _row("LaMCTS", "lamcts"), _row("NGOpt", "nevergrad"))
 PAPER_QED = (Reference("LaP3", "qed", 0.916),)

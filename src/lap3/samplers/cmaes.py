@@ -251,12 +251,18 @@ def warm_start(X: FloatArray, utility: FloatArray, top_k: int, sigma_mult: float
     return w @ top, sigma0
 
 
+RESTARTS = ("leaf", "wide", "prior")
+"""Where a persistent run starts after the first (see :class:`CMAESSampler`'s ``restart``)."""
+
+
 @dataclass
 class _Stream:
     cma: CMAStream
     best_idx: int
     best_value: float
     anchor: int
+    told: int = 0  # candidates of this run told so far
+    improved_at: int = 0  # ``told`` when the run last improved its best value
 
 
 class CMAESSampler:
@@ -292,13 +298,21 @@ class CMAESSampler:
             (where a plain CMA-ES starts) instead of from the leaf's best samples.
         first_wide: Give the first run at least the prior's step size.
         warm_start: The warm-start rule, ``"recombine"`` or ``"cma"`` (:func:`warm_start`).
+        stall: Retire a persistent run once this many of its candidates in a row have not
+            improved its best value (0: never). The next visit to a leaf then starts a new run
+            there: a restart placed by the tree (docs/algorithm.md §6).
+        restart: How a run starts when every earlier run has stopped or been retired:
+            ``"leaf"`` (the leaf's warm start, as any other new run),
+            ``"wide"`` (the warm start's mean with the prior's step size sigma0, a global
+            restart centred by the tree) or ``"prior"`` (the space's x0 and sigma0, a plain
+            CMA-ES restart).
     """
 
     def __init__(self, space: Space, rng: np.random.Generator, popsize: int | None = None,
                  top_k: int = 20, sigma_mult: float = 1.0, sigma_min: float = 0.0,
                  persist: bool = True, max_streams: int = 8, region_tries: int = 8,
                  first_from_prior: bool = False, first_wide: bool = False,
-                 warm_start: str = "recombine") -> None:
+                 warm_start: str = "recombine", stall: int = 0, restart: str = "leaf") -> None:
         self.space = space
         self.rng = rng
         self.popsize = popsize
@@ -314,6 +328,12 @@ class CMAESSampler:
             raise ValueError(f"warm_start: expected one of {', '.join(map(repr, WARM_STARTS))}, "
                              f"got {warm_start!r}")
         self.warm_start = warm_start
+        if restart not in RESTARTS:
+            raise ValueError(f"restart: expected one of {', '.join(map(repr, RESTARTS))}, "
+                             f"got {restart!r}")
+        self.stall = int(stall)
+        self.restart = restart
+        self.n_retired = 0  # runs retired for stalling
         self.streams: dict[int, _Stream] = {}
         self._leaf_stream: dict[tuple[int, ...], int] = {}
         self._next_id = 0
@@ -335,7 +355,7 @@ class CMAESSampler:
         sid: int | None = None
         if self.persist:
             sid = self._leaf_stream.get(ctx.key)
-            if sid is None or sid not in self.streams or self.streams[sid].cma.stopped():
+            if sid is None or sid not in self.streams or self._done(self.streams[sid]):
                 sid = self._match_or_create(ctx, n)
                 if sid is not None:
                     self._leaf_stream[ctx.key] = sid
@@ -349,8 +369,15 @@ class CMAESSampler:
         X, ids = self.streams[sid].cma.ask(n)
         return X, [(sid, i) for i in ids]
 
+    def _stalled(self, s: _Stream) -> bool:
+        return self.stall > 0 and s.told - s.improved_at >= self.stall
+
+    def _done(self, s: _Stream) -> bool:
+        return s.cma.stopped() or self._stalled(s)
+
     def _match_or_create(self, ctx: LeafContext, n: int) -> int | None:
-        for dead in [k for k, s in self.streams.items() if s.cma.stopped()]:
+        for dead in [k for k, s in self.streams.items() if self._done(s)]:
+            self.n_retired += not self.streams[dead].cma.stopped()
             del self.streams[dead]
         if self.streams:
             sids = np.array(list(self.streams))
@@ -372,7 +399,12 @@ class CMAESSampler:
             return None  # the rest of the batch is initial design: start the run at a full batch
         mean, sigma = warm_start(ctx.X, ctx.utility, self.top_k, self.sigma_mult,
                                  self.sigma_min, self.space.sigma0, self.warm_start)
-        if self._next_id == 0:
+        if self._next_id > 0 and not self.streams and self.restart != "leaf":
+            # a restart: every earlier run has stopped or been retired
+            sigma = self.space.sigma0 * self.sigma_mult
+            if self.restart == "prior":
+                mean = self.space.x0
+        elif self._next_id == 0:
             if self.first_from_prior:
                 # Start where a plain CMA-ES would: the prior mean and step size.
                 mean, sigma = self.space.x0, self.space.sigma0 * self.sigma_mult
@@ -403,5 +435,6 @@ class CMAESSampler:
             if s is None:
                 continue
             s.cma.tell([cid], np.array([v]))
+            s.told += 1
             if v < s.best_value:
-                s.best_value, s.best_idx = float(v), int(idx)
+                s.best_value, s.best_idx, s.improved_at = float(v), int(idx), s.told
