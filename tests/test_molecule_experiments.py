@@ -27,9 +27,11 @@ def test_molecule_tables_use_the_paper_budgets_and_preset() -> None:
     assert lap3["cp"] == 0.5 and lap3["batch_size"] == 1 and lap3["grow_leaves"] is True
     assert t9.reference_for("LaP3", "qed").mean == 0.916  # type: ignore[union-attr]
     rec = dict(next(s for s in t9.settings if s.row == "LaP3 (recommended)").options)
-    # lap3's molecule preset: normalised values with a small Cp, no step-size floor, leaves
-    # of 50, lap3's own code choices and one batch of candidates per selection
-    assert (rec["cp"], rec["sigma_min"], rec["leaf_size"], rec["normalize"]) == (0.02, 0.0, 50, True)
+    # lap3's molecule preset: one persistent CMA-ES run from the prior, Cp 0, restarts after
+    # 800 candidates without improvement from a leaf of 50 with no step-size floor, lap3's own
+    # code choices and one batch of candidates per selection
+    assert (rec["cp"], rec["sigma_min"], rec["leaf_size"], rec["normalize"]) == (0.0, 0.0, 50, True)
+    assert (rec["persist"], rec["first_from_prior"], rec["stall"]) == (True, True, 800)
     assert "batch_size" not in rec and "grow_leaves" not in rec
     t20 = get_experiment("table20")
     assert {s.task for s in t20.settings if s.column == "qed"} == {"mol-qed", "mol-qed-strings"}
