@@ -111,8 +111,9 @@ class LaP3Config:
         first_wide: Give the first CMA-ES run at least the prior's step size sigma0.
         stall: Retire a persistent CMA-ES run after this many of its candidates in a row
             failed to improve its best (0: never); the walk's next leaf starts a new run.
-        restart: How runs after the first start: ``"leaf"`` (the leaf's warm start),
-            ``"wide"`` (its mean, the prior's sigma0) or ``"prior"`` (x0, sigma0).
+        restart: How a run starts when every earlier one has stopped or retired: ``"leaf"``
+            (the leaf's warm start), ``"wide"`` (its mean, the prior's sigma0) or ``"prior"``
+            (x0, sigma0).
         restrict_to_region: Reject candidates outside the leaf's region (LaMCTS); needs a
             latent computable from x.
         max_depth: Depth limit of the tree.

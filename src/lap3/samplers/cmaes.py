@@ -252,7 +252,7 @@ def warm_start(X: FloatArray, utility: FloatArray, top_k: int, sigma_mult: float
 
 
 RESTARTS = ("leaf", "wide", "prior")
-"""Where a persistent run starts after the first (see :class:`CMAESSampler`'s ``restart``)."""
+"""How a persistent run starts when no earlier run is alive (:class:`CMAESSampler`'s ``restart``)."""
 
 
 @dataclass
