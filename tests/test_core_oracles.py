@@ -435,6 +435,7 @@ def test_persistent_run_goes_on_when_another_leaf_ties_its_best_and_a_record_sta
     assert s.streams[toks[0][0]].anchor == 23
     mean, sigma = warm_oracle(record.X, record.utility, 6, 1.0, 0.0)
     np.testing.assert_allclose(s.streams[toks[0][0]].cma.mean, mean, rtol=1e-12, atol=1e-12)
+    assert s.streams[toks[0][0]].cma.sigma == pytest.approx(sigma, rel=1e-12)
 
 
 @pytest.mark.parametrize("restart", ["leaf", "wide", "prior"])
@@ -491,6 +492,20 @@ def test_without_stall_a_run_that_never_improves_goes_on():
         assert {t[0] for t in again} == {toks[0][0]}
         toks = again
     assert s.n_retired == 0
+
+
+def test_lap3_passes_stall_to_its_runs_on_a_plateau():
+    """Through the optimiser: on a constant objective no run improves, so with ``stall`` runs
+    retire one after another; without it the first run goes on."""
+    retired = {}
+    for stall in (0, 40):
+        opt = make_optimizer("lap3", Space.gaussian(np.zeros(3), 1.0), seed=0, n_init=20,
+                             persist=True, stall=stall)
+        for _ in range(20):
+            X = opt.ask(10)
+            opt.tell(X, np.ones(len(X)))
+        retired[stall] = opt.sampler.n_retired
+    assert retired[0] == 0 and retired[40] >= 3
 
 
 def test_lap3_warm_starts_from_the_selected_leafs_best_samples():

@@ -33,8 +33,8 @@ def test_restoring_a_snapshot_reproduces_a_rollout_bit_for_bit(sim: MujocoSim) -
 
 def test_batched_rollout_equals_sequential_steps_and_gymnasiums_rewards(sim: MujocoSim) -> None:
     reset = sim.snapshot()
-    lead = _actions(sim, 1, 8, seed=2)[0]
-    for a in lead:  # start mid-run, where the solver's warm start is not zero
+    lead = _actions(sim, 1, 30, seed=2)[0]
+    for a in lead:  # start mid-run, in contact, where the solver's warm start matters
         sim.step(a)
     s0 = sim.snapshot()
     A = _actions(sim, 5, 12, seed=1)
@@ -45,7 +45,8 @@ def test_batched_rollout_equals_sequential_steps_and_gymnasiums_rewards(sim: Muj
         sim.restore(s0)
         sequential.append(sum(sim.step(a) for a in seq))
     sim.restore(reset)
-    np.testing.assert_allclose(batched, sequential, rtol=0, atol=1e-9)
+    # to rounding: without the solver's warm start HalfCheetah's returns move by ~1e-13
+    np.testing.assert_allclose(batched, sequential, rtol=0, atol=1e-14)
     env = gym.make(sim.env_id)  # the oracle: Gymnasium's own env.step from the same reset
     for b in (0, 3):
         env.reset(seed=3)  # the state MujocoSim(seed=3) was reset to
@@ -54,6 +55,20 @@ def test_batched_rollout_equals_sequential_steps_and_gymnasiums_rewards(sim: Muj
         total = sum(float(env.step(a)[1]) for a in A[b])
         assert batched[b] == pytest.approx(total, abs=1e-9)
     assert len(set(np.round(batched, 6))) == len(batched)  # different plans, different returns
+
+
+def test_restore_recomputes_what_gymnasiums_set_state_computes(sim: MujocoSim) -> None:
+    """Body positions and other derived quantities follow a restored state at once (as after
+    Gymnasium's ``set_state``, which runs ``mj_forward``), not only after the next step."""
+    s0 = sim.snapshot()
+    qpos, qvel = sim.data.qpos.copy(), sim.data.qvel.copy()
+    for a in _actions(sim, 1, 10, seed=4)[0]:
+        sim.step(a)
+    sim.restore(s0)
+    env = gym.make(sim.env_id).unwrapped
+    env.reset(seed=0)
+    env.set_state(qpos, qvel)
+    np.testing.assert_array_equal(sim.data.xpos, env.data.xpos)
 
 
 def test_bad_inputs_name_the_problem(sim: MujocoSim) -> None:
