@@ -25,7 +25,7 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import numpy as np  # noqa: E402
 
-from lap3.envs.mujoco_sim import REWARDS, MujocoSim  # noqa: E402
+from lap3.envs.mujoco_sim import REWARDS, MujocoSim, make_env  # noqa: E402
 
 
 def _best(fn: Callable[[], Any], repeats: int) -> float:
@@ -45,21 +45,19 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
     warnings.simplefilter("ignore")
-    import gymnasium as gym
-
     print(f"{'task':16s}{'method':>12s}{'steps/s':>12s}{'vs gymnasium':>14s}")
     for task in args.tasks.split(","):
-        rates = measure(gym, task, args.batch, args.horizon, args.repeats)
+        rates = measure(task, args.batch, args.horizon, args.repeats)
         for name, rate in rates.items():
             print(f"{task:16s}{name:>12s}{rate:12.0f}{rate / rates['gymnasium']:13.2f}x")
 
 
-def measure(gym: Any, task: str, batch: int, horizon: int, repeats: int) -> dict[str, float]:
+def measure(task: str, batch: int, horizon: int, repeats: int) -> dict[str, float]:
     """Steps per second of the three ways on one task."""
     sim = MujocoSim(task, seed=0)
     A = np.random.default_rng(0).uniform(-1, 1, (batch, horizon, sim.action_dim))
     s0 = sim.snapshot()
-    env = gym.make(task).unwrapped
+    env = make_env(task).unwrapped
     env.reset(seed=0)
     qpos, qvel = env.data.qpos.copy(), env.data.qvel.copy()
 

@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import gymnasium as gym
 import numpy as np
 import pytest
 
-from lap3.envs.mujoco_sim import REWARDS, MujocoSim
+from lap3.envs.mujoco_sim import REWARDS, MujocoSim, make_env
 
 
 @pytest.fixture(scope="module", params=sorted(REWARDS))
@@ -47,7 +46,7 @@ def test_batched_rollout_equals_sequential_steps_and_gymnasiums_rewards(sim: Muj
     sim.restore(reset)
     # to rounding: without the solver's warm start HalfCheetah's returns move by ~1e-13
     np.testing.assert_allclose(batched, sequential, rtol=0, atol=1e-14)
-    env = gym.make(sim.env_id)  # the oracle: Gymnasium's own env.step from the same reset
+    env = make_env(sim.env_id)  # the oracle: Gymnasium's own env.step from the same reset
     for b in (0, 3):
         env.reset(seed=3)  # the state MujocoSim(seed=3) was reset to
         for a in lead:
@@ -65,10 +64,18 @@ def test_restore_recomputes_what_gymnasiums_set_state_computes(sim: MujocoSim) -
     for a in _actions(sim, 1, 10, seed=4)[0]:
         sim.step(a)
     sim.restore(s0)
-    env = gym.make(sim.env_id).unwrapped
+    env = make_env(sim.env_id).unwrapped
     env.reset(seed=0)
     env.set_state(qpos, qvel)
     np.testing.assert_array_equal(sim.data.xpos, env.data.xpos)
+
+
+def test_mujoco_warnings_are_python_warnings_not_a_log_file(
+        tmp_path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    with pytest.warns(UserWarning, match="MuJoCo: .*settotalmass"):
+        MujocoSim("HalfCheetah-v5")
+    assert list(tmp_path.iterdir()) == []  # no MUJOCO_LOG.TXT where the user works
 
 
 def test_bad_inputs_name_the_problem(sim: MujocoSim) -> None:

@@ -15,6 +15,7 @@ cost); the other tasks of table 3 are not here yet.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -40,6 +41,21 @@ REWARDS: dict[str, VelocityReward] = {
 """Tasks whose reward :class:`MujocoSim` computes from rollout states (Gymnasium's defaults)."""
 
 
+def make_env(env_id: str) -> Any:
+    """``gymnasium.make(env_id)`` with MuJoCo's own warnings as Python warnings. Gymnasium's
+    models use a deprecated attribute, and MuJoCo would otherwise write each warning to
+    MUJOCO_LOG.TXT in the working directory."""
+    import gymnasium as gym
+    import mujoco
+
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(lambda msg: warnings.warn(f"MuJoCo: {msg}", stacklevel=2))
+    try:
+        return gym.make(env_id)
+    finally:
+        mujoco.set_mju_user_warning(previous)
+
+
 class MujocoSim:
     """One Gymnasium MuJoCo v5 task with exact snapshot/restore and batched rollouts.
 
@@ -52,14 +68,15 @@ class MujocoSim:
         if env_id not in REWARDS:
             raise ValueError(f"env_id: expected one of {', '.join(REWARDS)}, got {env_id!r}")
         try:
-            import gymnasium as gym
+            import gymnasium  # noqa: F401  (make_env needs it)
             import mujoco
+            from mujoco import rollout
         except ImportError as e:  # pragma: no cover - the extra is installed in CI
             raise ImportError("MuJoCo tasks need the 'mujoco' extra: "
                               "pip install 'lap3[mujoco]'") from e
-        self._mj = mujoco
+        self._mj, self._rollout = mujoco, rollout
         self.env_id = env_id
-        env: Any = gym.make(env_id).unwrapped
+        env: Any = make_env(env_id).unwrapped
         env.reset(seed=seed)
         self.env = env
         self.model, self.data = env.model, env.data
@@ -73,7 +90,7 @@ class MujocoSim:
         self._buf = np.empty(self.state_size)
         self._fbuf = np.empty(int(mujoco.mj_stateSize(self.model, self._full)))
         self._x_index = 1  # FULLPHYSICS = [time, qpos, qvel, act, ...]: qpos[0] follows time
-        self._threads: list[Any] = []
+        self._thread_data = [mujoco.MjData(self.model)]  # the rollout's own (one thread)
 
     def snapshot(self) -> FloatArray:
         """The current integration state (a new array)."""
@@ -111,11 +128,9 @@ class MujocoSim:
         self._mj.mj_getState(self.model, self.data, self._fbuf, self._full)
         B, H, _ = A.shape
         ctrl = np.repeat(A, self.frame_skip, axis=1)  # each action held for frame_skip steps
-        if not self._threads:
-            self._threads = [self._mj.MjData(self.model)]
-        states, _ = self._rollout_module().rollout(
-            self.model, self._threads, np.tile(self._fbuf, (B, 1)), ctrl,
-            initial_warmstart=np.tile(self.data.qacc_warmstart, (B, 1)))
+        states, _ = self._rollout.rollout(  # a leading 1 is tiled over the batch
+            self.model, self._thread_data, self._fbuf[None], ctrl,
+            initial_warmstart=self.data.qacc_warmstart[None])
         x = np.concatenate([np.full((B, 1), self._fbuf[self._x_index]),
                             states[:, self.frame_skip - 1 :: self.frame_skip, self._x_index]],
                            axis=1)  # qpos[0] before each step and after the last
@@ -123,8 +138,3 @@ class MujocoSim:
         step_rewards = r.forward_weight * np.diff(x, axis=1) / self.dt \
             - r.ctrl_weight * np.einsum("bha,bha->bh", A, A)
         return np.asarray(step_rewards.sum(axis=1), dtype=float)
-
-    def _rollout_module(self) -> Any:
-        from mujoco import rollout
-
-        return rollout
