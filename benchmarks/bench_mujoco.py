@@ -1,10 +1,11 @@
 """MuJoCo rollout speed (issue 15): environment steps per second of B action sequences of H steps
 from one snapshot, three ways in the same process.
 
-    python benchmarks/bench_mujoco.py                       # HalfCheetah-v5 and Swimmer-v5
-    python benchmarks/bench_mujoco.py --batch 500 --horizon 30 --repeats 5
+    python benchmarks/bench_mujoco.py                       # the eight MuJoCo tasks of table 3
+    python benchmarks/bench_mujoco.py --tasks hopper,ant --batch 500 --horizon 30 --repeats 5
+    python benchmarks/bench_mujoco.py --threads 2           # the rollout over two threads
 
-* ``rollout``: :meth:`lap3.envs.mujoco_sim.MujocoSim.rollout` (MuJoCo's C rollout, one thread);
+* ``rollout``: :meth:`lap3.envs.mujoco_sim.MujocoSim.rollout` (MuJoCo's C rollout, ``--threads``);
 * ``step loop``: restore the snapshot, then :meth:`MujocoSim.step` per step in Python;
 * ``gymnasium``: ``env.step`` per step, reset by ``set_state`` (what a user would write).
 
@@ -25,7 +26,7 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import numpy as np  # noqa: E402
 
-from lap3.envs.mujoco_sim import REWARDS, MujocoSim, make_env  # noqa: E402
+from lap3.envs.mujoco_sim import TASKS, MujocoSim, make_env  # noqa: E402
 
 
 def _best(fn: Callable[[], Any], repeats: int) -> float:
@@ -39,25 +40,29 @@ def _best(fn: Callable[[], Any], repeats: int) -> float:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--tasks", default=",".join(REWARDS))
+    ap.add_argument("--tasks", default=",".join(TASKS), help="short names, comma-separated")
     ap.add_argument("--batch", type=int, default=200)
     ap.add_argument("--horizon", type=int, default=30)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--threads", type=int, default=1, help="threads of the batched rollout")
     args = ap.parse_args()
     warnings.simplefilter("ignore")
-    print(f"{'task':16s}{'method':>12s}{'steps/s':>12s}{'vs gymnasium':>14s}")
+    print(f"{'task':18s}{'method':>12s}{'steps/s':>12s}{'vs gymnasium':>14s}")
     for task in args.tasks.split(","):
-        rates = measure(task, args.batch, args.horizon, args.repeats)
+        rates = measure(task, args.batch, args.horizon, args.repeats, args.threads)
         for name, rate in rates.items():
-            print(f"{task:16s}{name:>12s}{rate:12.0f}{rate / rates['gymnasium']:13.2f}x")
+            print(f"{task:18s}{name:>12s}{rate:12.0f}{rate / rates['gymnasium']:13.2f}x")
 
 
-def measure(task: str, batch: int, horizon: int, repeats: int) -> dict[str, float]:
-    """Steps per second of the three ways on one task."""
-    sim = MujocoSim(task, seed=0)
-    A = np.random.default_rng(0).uniform(-1, 1, (batch, horizon, sim.action_dim))
+def measure(task: str, batch: int, horizon: int, repeats: int,
+            threads: int = 1) -> dict[str, float]:
+    """Steps per second of the three ways on one task (none stops where the task terminates:
+    every sequence runs its H steps)."""
+    sim = MujocoSim(task, seed=0, threads=threads)
+    A = np.random.default_rng(0).uniform(sim.action_low, sim.action_high,
+                                         (batch, horizon, sim.action_dim))
     s0 = sim.snapshot()
-    env = make_env(task).unwrapped
+    env = make_env(sim.env_id).unwrapped
     env.reset(seed=0)
     qpos, qvel = env.data.qpos.copy(), env.data.qvel.copy()
 

@@ -1,89 +1,164 @@
-"""MuJoCo simulators (issue 15): exact snapshots and batched rollouts against Gymnasium itself."""
+"""MuJoCo simulators (issue 15; docs/tasks.md §12) against Gymnasium's own env.step: rewards,
+terminations and observations of all eight MuJoCo tasks of table 3. The interface tests common
+to all ten tasks (snapshots, batched rollouts, threads, bad inputs) are in
+tests/test_classic_control.py."""
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 import pytest
 
-from lap3.envs.mujoco_sim import REWARDS, MujocoSim, make_env
+pytest.importorskip("mujoco")
+
+import mujoco  # noqa: E402
+
+from lap3.envs.mujoco_sim import TASKS, MujocoSim, make_env  # noqa: E402
+
+pytestmark = pytest.mark.filterwarnings("ignore:MuJoCo:UserWarning")
 
 
-@pytest.fixture(scope="module", params=sorted(REWARDS))
-def sim(request: pytest.FixtureRequest) -> MujocoSim:
-    return MujocoSim(request.param, seed=3)
+@pytest.fixture(scope="module", params=list(TASKS))
+def pair(request: pytest.FixtureRequest) -> tuple[MujocoSim, Any]:
+    """The simulator and Gymnasium's env (Ant's without the contact cost lap3 leaves out)."""
+    name = request.param
+    kwargs = {"contact_cost_weight": 0.0} if name == "ant" else {}
+    return MujocoSim(name, seed=3), make_env(TASKS[name].env_id, **kwargs)
 
 
-def _actions(sim: MujocoSim, b: int, h: int, seed: int = 0) -> np.ndarray:
-    return np.random.default_rng(seed).uniform(-1, 1, (b, h, sim.action_dim))
+def _oracle(sim: MujocoSim, env: Any, r: float, a: np.ndarray, x0: float) -> float:
+    """Gymnasium's reward as lap3 defines it: for the RK4 tasks whose reward reads body positions
+    (ant, reacher) Gymnasium's formula on the state after the step (see mujoco_rewards)."""
+    u = env.unwrapped
+    if sim.name == "ant":
+        return float(u._get_rew((u.data.qpos[0] - x0) / u.dt, a)[0])
+    if sim.name == "reacher":
+        mujoco.mj_kinematics(u.model, u.data)  # positions of the state after the step
+        return float(u._get_rew(a)[0])
+    return r
 
 
-def test_restoring_a_snapshot_reproduces_a_rollout_bit_for_bit(sim: MujocoSim) -> None:
-    s0, t0 = sim.snapshot(), float(sim.data.time)
-    A = _actions(sim, 1, 25)[0]
-    first = [sim.step(a) for a in A]
-    end = sim.snapshot()
-    assert not np.array_equal(end, s0)  # the steps moved it
-    sim.restore(s0)
-    assert np.array_equal(sim.snapshot(), s0) and sim.data.time == t0  # the clock too
-    assert [sim.step(a) for a in A] == first
-    assert np.array_equal(sim.snapshot(), end)
-    sim.restore(s0)
+def test_rewards_terminations_observations_are_gymnasiums(pair: tuple[MujocoSim, Any]) -> None:
+    sim, env = pair
+    obs, _ = env.reset(seed=5)
+    sim.reset(5)
+    np.testing.assert_array_equal(sim.observation(), obs)
+    assert sim.obs_dim == env.observation_space.shape[0] and sim.action_dim == env.action_space.shape[0]
+    np.testing.assert_array_equal(sim.action_low, env.action_space.low)
+    np.testing.assert_array_equal(sim.action_high, env.action_space.high)
+    rng = np.random.default_rng(0)
+    lo, hi = sim.action_low, sim.action_high
+    raw_gap = 0.0
+    for t in range(60):
+        a = rng.uniform(1.3 * lo, 1.3 * hi)  # beyond the bounds too: the simulator clips
+        ac = np.clip(a, lo, hi)  # Gymnasium's control cost takes the action as given
+        x0 = float(env.unwrapped.data.qpos[0])
+        obs, r, term, _, _ = env.step(ac)
+        want = _oracle(sim, env, float(r), ac, x0)
+        raw_gap = max(raw_gap, abs(want - r))
+        got, got_term = sim.step(a)
+        assert got == pytest.approx(want, rel=0, abs=1e-10), t
+        assert got_term == term, t
+        np.testing.assert_array_equal(sim.observation(), obs)
+        assert sim.obs_termination(obs[None]).tolist() == [term]
+        if term:
+            break
+    # the documented deviations stay small: ~1e-3 (reacher), ~1e-2 (ant's forward reward)
+    assert raw_gap < {"reacher": 1e-2, "ant": 0.1}.get(sim.name, 1e-12)
 
 
-def test_batched_rollout_equals_sequential_steps_and_gymnasiums_rewards(sim: MujocoSim) -> None:
-    reset = sim.snapshot()
-    lead = _actions(sim, 1, 30, seed=2)[0]
-    for a in lead:  # start mid-run, in contact, where the solver's warm start matters
-        sim.step(a)
+@pytest.mark.parametrize("name", ["hopper", "walker2d", "inverted_pendulum"])
+def test_termination_stops_the_return(name: str) -> None:
+    sim = MujocoSim(name, seed=1)
     s0 = sim.snapshot()
-    A = _actions(sim, 5, 12, seed=1)
-    batched = sim.rollout(s0, A)
-    assert np.array_equal(sim.snapshot(), s0)  # the rollout leaves the simulator where it was
-    sequential = []
-    for seq in A:
-        sim.restore(s0)
-        sequential.append(sum(sim.step(a) for a in seq))
-    sim.restore(reset)
-    # to rounding: without the solver's warm start HalfCheetah's returns move by ~1e-13
-    np.testing.assert_allclose(batched, sequential, rtol=0, atol=1e-14)
-    env = make_env(sim.env_id)  # the oracle: Gymnasium's own env.step from the same reset
-    for b in (0, 3):
-        env.reset(seed=3)  # the state MujocoSim(seed=3) was reset to
-        for a in lead:
-            env.step(a)
-        total = sum(float(env.step(a)[1]) for a in A[b])
-        assert batched[b] == pytest.approx(total, abs=1e-9)
-    assert len(set(np.round(batched, 6))) == len(batched)  # different plans, different returns
+    rng = np.random.default_rng(1)
+    A = rng.uniform(sim.action_low, sim.action_high, (1, 120, sim.action_dim))
+    A[0, :, 0] = sim.action_high[0]  # push one way: it falls
+    rewards, terms = zip(*(sim.step(a) for a in A[0]), strict=True)
+    T = terms.index(True)  # the step where it falls
+    assert 0 < T < 100
+    ret = sim.rollout(s0, A)
+    assert ret[0] == pytest.approx(sum(rewards[: T + 1]), abs=1e-10)
+    B = A.copy()
+    B[0, T + 1 :] = rng.uniform(sim.action_low, sim.action_high, B[0, T + 1 :].shape)
+    assert sim.rollout(s0, B) == pytest.approx(ret, abs=0)  # nothing after it counts
+    assert sim.rollout(s0, A[:, : T + 1]) == pytest.approx(ret, abs=1e-12)
+    if name == "inverted_pendulum":  # Gymnasium: 1 per step while upright, 0 when it falls
+        assert rewards[: T + 1] == (1.0,) * T + (0.0,)
+    else:
+        assert sim.rollout(s0, A[:, :T])[0] != ret[0]  # the falling step counts
+        assert sum(rewards) != pytest.approx(ret[0])  # what would have come after it
 
 
-def test_restore_recomputes_what_gymnasiums_set_state_computes(sim: MujocoSim) -> None:
+@pytest.mark.parametrize(("name", "index", "value", "terminated"), [
+    ("hopper", 0, 0.69, True), ("hopper", 0, 0.71, False), ("hopper", 1, 0.21, True),
+    ("hopper", 1, -0.19, False), ("hopper", 3, 100.0, True), ("walker2d", 0, 2.01, True),
+    ("walker2d", 0, 0.79, True), ("walker2d", 1, -1.01, True), ("walker2d", 1, 0.99, False),
+    ("ant", 0, 1.0, False), ("ant", 0, 1.01, True), ("ant", 0, 0.19, True),
+    ("ant", 5, np.nan, True), ("inverted_pendulum", 1, 0.2, False),
+    ("inverted_pendulum", 1, -0.201, True), ("inverted_pendulum", 3, np.inf, True),
+    ("swimmer", 0, 1e9, False), ("reacher", 0, np.nan, False),
+])
+def test_obs_termination_is_the_rule_on_observations(name: str, index: int, value: float,
+                                                     terminated: bool) -> None:
+    sim = MujocoSim(name, seed=0)
+    obs = np.stack([sim.observation()] * 2)
+    obs[1, index] = value
+    assert sim.obs_termination(obs).tolist() == [False, terminated]
+
+
+def test_sensors_are_added_only_where_the_reward_reads_positions() -> None:
+    for name, n in (("reacher", 6), ("pusher", 9), ("hopper", 0)):
+        assert MujocoSim(name).model.nsensordata == n
+
+
+def test_restore_recomputes_what_gymnasiums_set_state_computes(
+        pair: tuple[MujocoSim, Any]) -> None:
     """Body positions and other derived quantities follow a restored state at once (as after
     Gymnasium's ``set_state``, which runs ``mj_forward``), not only after the next step."""
+    sim, _ = pair
+    sim.reset(3)
     s0 = sim.snapshot()
     qpos, qvel = sim.data.qpos.copy(), sim.data.qvel.copy()
-    for a in _actions(sim, 1, 10, seed=4)[0]:
+    for a in np.random.default_rng(4).uniform(sim.action_low, sim.action_high, (10, sim.action_dim)):
         sim.step(a)
     sim.restore(s0)
     env = make_env(sim.env_id).unwrapped
     env.reset(seed=0)
     env.set_state(qpos, qvel)
     np.testing.assert_array_equal(sim.data.xpos, env.data.xpos)
+    np.testing.assert_array_equal(sim.observation()[: sim.model.nq - sim.spec.obs_skip],
+                                  env._get_obs()[: sim.model.nq - sim.spec.obs_skip])
 
 
+def test_observation_of_any_state_is_gymnasiums(pair: tuple[MujocoSim, Any]) -> None:
+    """Far from the reset too: fast (hopper and walker2d clip velocities) and bent."""
+    sim, env = pair
+    u = env.unwrapped
+    rng = np.random.default_rng(2)
+    u.reset(seed=1)
+    qpos = u.data.qpos + rng.uniform(-0.5, 0.5, u.model.nq)
+    qvel = rng.uniform(-30, 30, u.model.nv)
+    u.set_state(qpos, qvel)
+    mujoco.mj_rnePostConstraint(u.model, u.data)  # ant's contact forces, as after a step
+    sim.data.qpos[:], sim.data.qvel[:] = qpos, qvel
+    sim.restore(sim.snapshot())
+    np.testing.assert_array_equal(sim.observation(), u._get_obs())
+
+
+@pytest.mark.filterwarnings("default")
 def test_mujoco_warnings_are_python_warnings_not_a_log_file(
-        tmp_path, monkeypatch: pytest.MonkeyPatch) -> None:
+        tmp_path: Any, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.chdir(tmp_path)
     with pytest.warns(UserWarning, match="MuJoCo: .*settotalmass"):
         MujocoSim("HalfCheetah-v5")
+    MujocoSim("reacher")  # its own compiled copy of the model
     assert list(tmp_path.iterdir()) == []  # no MUJOCO_LOG.TXT where the user works
 
 
-def test_bad_inputs_name_the_problem(sim: MujocoSim) -> None:
-    with pytest.raises(ValueError, match="actions: expected shape"):
-        sim.rollout(sim.snapshot(), np.zeros((2, 3, sim.action_dim + 1)))
-    with pytest.raises(ValueError, match="actions: expected shape"):
-        sim.rollout(sim.snapshot(), np.zeros((3, sim.action_dim)))
-    with pytest.raises(ValueError, match="state: expected shape"):
-        sim.restore(np.zeros(3))
-    with pytest.raises(ValueError, match="env_id: expected one of"):
+def test_unknown_tasks_and_threads_are_refused() -> None:
+    with pytest.raises(ValueError, match="task: expected one of swimmer, hopper"):
         MujocoSim("Hopper-v0")
+    with pytest.raises(ValueError, match="threads: expected a positive integer"):
+        MujocoSim("hopper", threads=True)

@@ -300,28 +300,37 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_minimize)
 
     p = sub.add_parser("plan", formatter_class=fmt,
-                       help="plan one navigation, MiniGrid or compiler episode",
+                       help="plan one navigation, MiniGrid, compiler or control episode",
                        description="Plan one episode of a navigation (appendix H.1), MiniGrid "
                                    "(appendix table 13; over action logits) or compiler task "
                                    "(appendix H.2: a 45-pass LLVM sequence for one program) open "
                                    "loop with the paper's options for the method, print success, "
                                    "return and time, and optionally draw the path (navigation, "
-                                   "MiniGrid) or write the pass sequence (compiler).",
+                                   "MiniGrid) or write the pass sequence (compiler). Control "
+                                   "tasks (halfcheetah, walker2d, ...; appendix C) and their "
+                                   "PETS versions (pets-halfcheetah, ...) run closed loop by MPC "
+                                   "instead: plan 30 steps, execute 5, replan; the budget counts "
+                                   "rollouts per replan and the return is the episode's.",
                        epilog="examples:\n  lap3 plan MazeS3 --seed 0 --method lap3 --budget 2000 "
                               "--out maze.png\n  lap3 plan compiler-sha --out sha_passes.txt")
     p.add_argument("task", metavar="TASK", help="MazeS3, FourRooms, SelectObj, a MiniGrid task "
                    "(DoorKey-6x6, DoorKey-8x8, KeyCorridorS3R3, KeyCorridorS3R4, MultiRoom-N4-S5, "
-                   "MultiRoom-N6) or a compiler task (compiler-adpcm ... compiler-sha; lap3 list)")
+                   "MultiRoom-N6), a compiler task (compiler-adpcm ... compiler-sha), a control "
+                   "task (halfcheetah, walker2d, ...) or pets-<control task>; lap3 list")
     p.add_argument("--seed", type=_nonnegative_int, default=0,
                    help="environment seed, also the planner's (default 0)")
     p.add_argument("--method", default="lap3", help="optimiser name (default lap3)")
     p.add_argument("--budget", type=_positive_int, default=None,
-                   help="rollouts (default 2000; 50 pass sequences on a compiler task)")
+                   help="rollouts (default 2000; 50 pass sequences on a compiler task; per "
+                        "replanning step on a control task, default 500)")
     p.add_argument("--batch-size", type=_size, default=None, metavar="Q",
                    help="candidate plans simulated per optimiser ask (default: 20; 2 on a "
                         "compiler task; the paper's LaP3: 1)")
     p.add_argument("--workers", type=_positive_int, default=None,
                    help="compiler tasks: sequences compiled and run at a time (default 1)")
+    p.add_argument("--episode-steps", type=_positive_int, default=None, metavar="T",
+                   help="control and PETS tasks: steps of each MPC episode (default: the "
+                        "task's own, e.g. 1000 on halfcheetah)")
     p.add_argument("--preset", choices=("paper", "recommended"), default="paper",
                    help="the authors' options (default) or lap3's recommended ones (LaP3's "
                         "normalised UCB; for every method, AR(1)-correlated action coordinates)")
@@ -445,6 +454,10 @@ def cmd_plan(args: argparse.Namespace) -> int:
         task_options: dict[str, Any] = {"latent": args.latent} if args.latent else {}
         if args.workers is not None:
             task_options["workers"] = args.workers
+        if args.episode_steps is not None:
+            if family not in ("control", "pets"):
+                raise ValueError("--episode-steps: only for control and PETS tasks")
+            task_options["episode_steps"] = args.episode_steps
         ep = run_episode(args.task, args.method, preset=args.preset, budget=args.budget,
                          seed=args.seed, options=_options(args.option), task_options=task_options,
                          batch_size=args.batch_size, progress=_show_progress(args.progress))

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 PRESETS = ("paper", "recommended")
-FAMILIES = ("synthetic", "nav", "nav-policy", "minigrid", "compiler", "molecules")
+FAMILIES = ("synthetic", "nav", "nav-policy", "minigrid", "compiler", "molecules", "control", "pets")
 
 PAPER_CP = {"MazeS3": 2.0, "FourRooms": 2.0, "SelectObj": 4.0}
 """The authors' Cp per navigation task (appendix F.5: 2, and 4 for SelectObj)."""
@@ -142,7 +142,7 @@ def lap3_options(name: str, family: str = "synthetic", task: str | None = None) 
     _check_family(family)
     if family == "synthetic":
         return {**PAPER_LAP3, "cp": 1.0} if name == "paper" else {}
-    if name == "recommended" and family == "nav":
+    if name == "recommended" and family in ("nav", "control", "pets"):
         return {**RECOMMENDED_PLANNING_LAP3, "latent": "features"}
     if family == "molecules":
         if name == "paper":

@@ -3,8 +3,10 @@
 
 For a planning task (:class:`lap3.tasks.base.PlanningTask`) it plans the episode open-loop
 from its initial state with a :class:`~lap3.planning.planner.Planner` (the paper's MiniWorld
-and MiniGrid protocol, appendix H), executes the best plan and reports its outcome; for an
-objective task it minimises the objective (appendix D). The method's options come from a
+and MiniGrid protocol, appendix H), executes the best plan and reports its outcome; a
+closed-loop task (:class:`lap3.planning.mpc.ClosedLoopTask`, the control tasks of appendix C)
+is run by model-predictive control instead, the budget counting rollouts per replanning step;
+for an objective task it minimises the objective (appendix D). The method's options come from a
 named preset (:mod:`lap3.optimizers.presets`) and the caller's overrides.
 """
 
@@ -20,6 +22,7 @@ from scipy.optimize import OptimizeResult
 
 from lap3.base import Optimizer
 from lap3.minimize import Callback, minimize
+from lap3.planning.mpc import ClosedLoopTask, LearningTask, run_learning, run_mpc
 from lap3.planning.planner import Planner
 from lap3.registry import get_optimizer_class
 from lap3.space import FloatArray
@@ -151,14 +154,19 @@ def run_episode(task: str | Any, method: str = "lap3", *, preset: str | None = "
         # selection, as the authors), else PLAN_BATCH.
         preset_batch = planner_opts.pop("batch_size", None)
         bs = batch_size or preset_batch or int(getattr(task, "default_batch", PLAN_BATCH))
+        closed_loop = isinstance(task, ClosedLoopTask)
         planner = Planner(klass.name, horizon=int(task.horizon), action_dim=int(task.action_dim),
                           evaluate=task.evaluate,
                           budget=budget or int(getattr(task, "default_budget", PLAN_BUDGET)),
                           sigma0=float(task.space.sigma0), seed=seed,
-                          batch_size=bs, progress=progress,
+                          batch_size=bs, progress=progress and not closed_loop,
+                          replan_every=getattr(task, "replan_every", None) if closed_loop else None,
                           callback=callback, executor=executor, asynchronous=asynchronous,
                           chunk_size=chunk_size, **planner_opts, **opts)
         planner_opts["batch_size"] = bs
+        if closed_loop:
+            return _closed_loop_episode(task, planner, name, klass.name, preset, seed, opts,
+                                        planner_opts, t_opts, progress, p.note if p else "")
         plan = planner.plan(task.initial_state())
         res = planner.last_result
         assert res is not None
@@ -179,3 +187,33 @@ def run_episode(task: str | Any, method: str = "lap3", *, preset: str | None = "
                    np.asarray(res.x, dtype=float), float(res.fun), regret, {}, trace,
                    int(res.nfev), time.perf_counter() - t0, res, res.optimizer, task,
                    p.note if p else "")
+
+
+def _closed_loop_episode(task: Any, planner: Planner, name: str, method: str, preset: str | None,
+                         seed: int, opts: dict[str, Any], planner_opts: dict[str, Any],
+                         t_opts: dict[str, Any], progress: bool, note: str) -> Episode:
+    """:func:`run_episode` for a :class:`~lap3.planning.mpc.ClosedLoopTask`: one MPC episode.
+
+    ``x`` is the executed actions (T, A), ``value`` and ``metrics["return"]`` the episode's
+    return, ``trace`` the cumulative reward after each executed step, ``nfev`` the rollouts of
+    all replanning steps. A :class:`~lap3.planning.mpc.LearningTask` runs all its episodes:
+    ``x``, ``value`` and ``return`` are the last episode's, ``trace`` every episode's return.
+    """
+    if isinstance(task, LearningTask):
+        runs = run_learning(task, planner, progress=progress)
+        rets = np.array([r.episode_return for r in runs])
+        run = runs[-1]
+        metrics = {**run.metrics(), "first_return": float(rets[0]), "mean_return": float(rets.mean()),
+                   "rollouts": float(sum(r.nfev for r in runs))}
+        trace, nfev = rets, sum(r.nfev for r in runs)
+        wall, n_plans = sum(r.wall_s for r in runs), sum(r.n_plans for r in runs)
+    else:
+        run = run_mpc(task, planner, progress=progress)
+        metrics, trace, nfev = run.metrics(), np.cumsum(run.rewards), run.nfev
+        wall, n_plans = run.wall_s, run.n_plans
+    planner_opts = {**planner_opts, "replan_every": task.replan_every}
+    res = OptimizeResult(x=run.actions, fun=run.episode_return, nfev=nfev, nit=n_plans,
+                         success=True, message="episode finished", history=None,
+                         optimizer=None, wall_time=wall)
+    return Episode(name, method, preset, seed, True, opts, planner_opts, t_opts, run.actions,
+                   run.episode_return, None, metrics, trace, nfev, wall, res, None, task, note)

@@ -32,6 +32,7 @@ from lap3.runner.rerun import Rerun, rerun_trial
 from lap3.runner.store import DEFAULT_DB, ResultStore, TrialRecord
 from lap3.runner.tables import nav_grid  # registers the paper's tables and the nav tasks
 from lap3.runner.tables_compiler import compiler_grid  # registers the compiler tables
+from lap3.runner.tables_control import control_grid  # registers the control tables (table 3)
 from lap3.runner.tables_minigrid import minigrid_grid  # registers the MiniGrid tables and tasks
 from lap3.runner.tables_molecules import molecule_grid  # registers the molecule tables
 from lap3.tasks.registry import available_tasks, register_task_family
@@ -52,6 +53,7 @@ __all__ = [
     "available_experiments",
     "available_tasks",
     "compiler_grid",
+    "control_grid",
     "format_table",
     "get_experiment",
     "minigrid_grid",

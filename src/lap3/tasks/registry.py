@@ -62,6 +62,10 @@ TASK_FAMILIES: dict[str, TaskFamily] = {
                            _lazy("lap3.tasks.compiler:make_compiler_task")),
     "molecules": TaskFamily(_lazy("lap3.tasks.molecules:molecule_task_names"),
                             _lazy("lap3.tasks.molecules:make_molecule_task"), extra="molecules"),
+    "control": TaskFamily(_lazy("lap3.tasks.control:control_task_names"),
+                          _lazy("lap3.tasks.control:ControlTask"), seeded=True, extra="mujoco"),
+    "pets": TaskFamily(_lazy("lap3.tasks.pets:pets_task_names"), _lazy("lap3.tasks.pets:PETSTask"),
+                       seeded=True, extra="mujoco"),
 }
 
 
@@ -83,6 +87,7 @@ _EXTRA_OF_MODULE: dict[str, str] = {
     "rdkit": "molecules",
     "selfies": "molecules",
     "stable_baselines3": "rl",
+    "mujoco": "mujoco",
     "dask": "dask",
     "distributed": "dask",
 }
