@@ -151,6 +151,20 @@ def test_ts_inf_particle_keeps_its_member() -> None:
     np.testing.assert_allclose(per2, np.tile([tri, tri, -tri, -tri], (B, 1)), atol=1e-3)
 
 
+def test_propagate_returns_each_particles_visited_states() -> None:
+    H, B = 5, 2
+    m = hand_built([[1.0], [-1.0]], [0.0, 0.0])  # member 0 adds 1 per step, member 1 takes 1
+    seqs = np.zeros((B, H, 1))
+    ret, states = m.propagate(np.full(1, 0.5), seqs, particles=4, per_particle=True, seed=0,
+                              reward_fn=lambda o, a, no: no[:, 0], return_states=True)
+    assert states.shape == (B, 4, H, 1)
+    steps = np.arange(1, H + 1, dtype=float)
+    for p, sign in enumerate((1, 1, -1, -1)):  # particles 0, 1 follow member 0; 2, 3 member 1
+        np.testing.assert_allclose(states[:, p, :, 0], np.broadcast_to(0.5 + sign * steps, (B, H)),
+                                   atol=1e-5)
+    np.testing.assert_allclose(ret, states[..., 0].sum(axis=2), atol=1e-4)  # rewards: next states
+
+
 def test_termination_zeroes_later_rewards() -> None:
     m = hand_built([[1.0]], [1.0])
     seen: list[tuple[int, ...]] = []

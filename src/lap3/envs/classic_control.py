@@ -90,17 +90,27 @@ class _NumpySim:
         self._s = s[:, 0]
         return float(r[0]), False
 
-    def rollout(self, state: FloatArray, actions: FloatArray) -> FloatArray:
+    def rollout(self, state: FloatArray, actions: FloatArray, features: bool = False) -> Any:
         """Returns (B,) of the B action sequences ``actions`` (B, H, 1) from ``state``, actions
-        clipped. The simulator stays at ``state``."""
+        clipped. The simulator stays at ``state``. With ``features``: ``(returns, feats)``,
+        feats (B, k) the states after the steps of
+        :func:`lap3.envs.control_sims.feature_steps`, concatenated."""
+        from lap3.envs.control_sims import feature_steps
+
         A = self._clip(actions, "actions", 3)
         self.restore(state)
         s = np.repeat(self._s[:, None], A.shape[0], axis=1)
         total = np.zeros(A.shape[0])
+        keep = set(feature_steps(A.shape[1])) if features and A.shape[1] else set()
+        feats = []
         for t in range(A.shape[1]):
             s, r = self._step(s, A[:, t, 0])
             total += r
-        return total
+            if t in keep:
+                feats.append(s.T.copy())
+        if not features:
+            return total
+        return total, (np.concatenate(feats, axis=1) if feats else np.zeros((A.shape[0], 0)))
 
     def obs_termination(self, obs: FloatArray) -> np.ndarray:
         """All False: the task never terminates."""

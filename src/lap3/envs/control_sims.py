@@ -7,7 +7,7 @@
 
 from __future__ import annotations
 
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -16,6 +16,16 @@ from lap3.space import FloatArray
 CONTROL_TASKS = ("swimmer", "acrobot", "hopper", "pendulum", "halfcheetah", "reacher", "pusher",
                  "ant", "inverted_pendulum", "walker2d")
 """Table 3's tasks in its order."""
+
+FEATURE_EVERY = 10
+"""Steps between the states a rollout returns as features (``rollout(..., features=True)``)."""
+
+
+def feature_steps(horizon: int) -> list[int]:
+    """Indices of the steps whose resulting states are a rollout's features: every
+    :data:`FEATURE_EVERY`-th step and the last."""
+    return sorted({*range(FEATURE_EVERY - 1, horizon, FEATURE_EVERY), horizon - 1})
+
 
 CLASSIC_TASKS = ("acrobot", "pendulum")
 """The tasks simulated in numpy (the others are MuJoCo's)."""
@@ -47,9 +57,11 @@ class ControlSim(Protocol):
     def step(self, action: FloatArray) -> tuple[float, bool]:
         """One step with the action clipped to the bounds: (reward, terminated)."""
 
-    def rollout(self, state: FloatArray, actions: FloatArray) -> FloatArray:
+    def rollout(self, state: FloatArray, actions: FloatArray, features: bool = False) -> Any:
         """Returns (B,) of action sequences (B, H, action_dim) from ``state``, up to and
-        including the step where the task terminates; leaves the simulator at ``state``."""
+        including the step where the task terminates; leaves the simulator at ``state``. With
+        ``features``: ``(returns, feats)``, feats (B, k) the physical states after the steps of
+        :func:`feature_steps`, concatenated."""
 
     def obs_termination(self, obs: FloatArray) -> np.ndarray:
         """The termination rule on observations (N, obs_dim), a bool array (N,)."""

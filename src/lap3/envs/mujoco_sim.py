@@ -178,17 +178,21 @@ class MujocoSim:
         r, term = step_rewards(self.spec, z, (float(self.data.qpos[0]) - x0) / self.dt, pos, a)
         return float(r), bool(term)
 
-    def rollout(self, state: FloatArray, actions: FloatArray) -> FloatArray:
+    def rollout(self, state: FloatArray, actions: FloatArray, features: bool = False) -> Any:
         """Returns (B,) of the B action sequences ``actions`` (B, H, action_dim) from ``state``,
-        actions clipped; a sequence's return stops at the step where the task terminates.
+        actions clipped; a sequence's return stops at the step where the task terminates. With
+        ``features``: ``(returns, feats)``, feats (B, k) the positions and velocities after the
+        steps of :func:`lap3.envs.control_sims.feature_steps`, concatenated.
 
         Leaves the simulator at ``state``.
         """
+        from lap3.envs.control_sims import feature_steps
+
         A = self._clip(actions, "actions", "B, H, ")
         self.restore(state)
         B, H, _ = A.shape
         if B == 0 or H == 0:
-            return np.zeros(B)
+            return (np.zeros(B), np.zeros((B, 0))) if features else np.zeros(B)
         self._mj.mj_getState(self.model, self.data, self._fbuf, self._full)
         fs, q0 = self.frame_skip, self._q0
         ctrl = np.repeat(A, fs, axis=1)  # each action held for frame_skip steps
@@ -207,7 +211,10 @@ class MujocoSim:
                                pos, A)
         alive = np.concatenate([np.ones((B, 1), bool),
                                 ~np.logical_or.accumulate(term, axis=1)[:, :-1]], axis=1)
-        return np.asarray(np.where(alive, r, 0.0).sum(axis=1), dtype=float)
+        returns = np.asarray(np.where(alive, r, 0.0).sum(axis=1), dtype=float)
+        if not features:
+            return returns
+        return returns, after[:, feature_steps(H), q0:q0 + self._nz].reshape(B, -1).copy()
 
     def obs_termination(self, obs: FloatArray) -> np.ndarray:
         """Gymnasium's termination rule on observations (N, obs_dim); see

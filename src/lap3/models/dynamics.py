@@ -265,7 +265,7 @@ class DynamicsModel(torch.nn.Module):
                         float(((mean - Yv) ** 2).mean()))
 
         E, n_tr = self.ensemble.ensemble_size, len(tr)
-        boot = (torch.randint(n_tr, (E, n_tr)) if bootstrap
+        boot = (torch.randint(n_tr, (E, n_tr), generator=g, device=g.device) if bootstrap
                 else torch.arange(n_tr, device=g.device).expand(E, n_tr))
         opt = torch.optim.Adam(self.ensemble.parameters(), lr=self.lr)
         hist: dict[str, Any] = {"train_loss": [], "val_nll": [], "val_mse": [],
@@ -342,7 +342,8 @@ class DynamicsModel(torch.nn.Module):
     @torch.no_grad()
     def propagate(self, obs0: ArrayLike, action_seqs: ArrayLike, particles: int = 20, *,
                   termination: TerminationFn | None = None, reward_fn: RewardFn | None = None,
-                  seed: int | None = None, per_particle: bool = False) -> FloatArray:
+                  seed: int | None = None, per_particle: bool = False,
+                  return_states: bool = False) -> Any:
         """Expected returns of action sequences from ``obs0`` by TS-inf trajectory sampling.
 
         Args:
@@ -356,6 +357,8 @@ class DynamicsModel(torch.nn.Module):
                 reward (required without ``learn_reward``).
             seed: Seed of the state noise (None: the next from the model's stream).
             per_particle: Return every particle's return, (B, P), not their mean.
+            return_states: Also return the sampled observations after each step, (B, P, H,
+                obs_dim), as ``(returns, states)``.
 
         Returns:
             The mean over particles of the summed rewards, (B,) float64 (or (B, P)).
@@ -378,6 +381,7 @@ class DynamicsModel(torch.nn.Module):
         obs = self._tensor(s0).expand(E, M, d)
         total = torch.zeros(E, M, device=obs.device)
         alive = torch.ones(E, M, dtype=torch.bool, device=obs.device)
+        visited = []
         for t in range(H):
             a = at_all[:, t, :][None, :, None, :].expand(E, B, K, A).reshape(E, M, A)
             mean, logvar = self.ensemble(self._norm_in(torch.cat([obs, a], dim=2)))
@@ -392,8 +396,14 @@ class DynamicsModel(torch.nn.Module):
             if termination is not None:
                 alive &= ~self._call(termination, "termination", (nxt,), torch.bool)
             obs = nxt
+            if return_states:
+                visited.append(nxt)
         per = total.reshape(E, B, K).permute(1, 0, 2).reshape(B, P).double().cpu().numpy()
-        return per if per_particle else per.mean(axis=1)
+        returns = per if per_particle else per.mean(axis=1)
+        if not return_states:
+            return returns
+        states = torch.stack(visited, dim=2).reshape(E, B, K, H, d).permute(1, 0, 2, 3, 4)
+        return returns, states.reshape(B, P, H, d).double().cpu().numpy()
 
     def _call(self, fn: Callable[..., ArrayLike], name: str, args: tuple[torch.Tensor, ...],
               dtype: torch.dtype) -> torch.Tensor:

@@ -22,13 +22,15 @@ from dataclasses import dataclass, field
 from typing import Any
 
 PRESETS = ("paper", "recommended")
-FAMILIES = ("synthetic", "nav", "nav-policy", "minigrid", "compiler", "molecules", "control", "pets")
+FAMILIES = ("synthetic", "nav", "nav-policy", "minigrid", "compiler", "molecules", "control", "pets",
+            "pets-nav")
 
 PAPER_CP = {"MazeS3": 2.0, "FourRooms": 2.0, "SelectObj": 4.0}
 """The authors' Cp per navigation task (appendix F.5: 2, and 4 for SelectObj)."""
 PAPER_CP_DEFAULT = 2.0
 """The authors' Cp on MiniGrid (and on the navigation tasks but SelectObj)."""
-SIGMA_INIT = {"nav": 8.0, "minigrid": 1.0, "nav-policy": 1.0, "compiler": 1.0, "molecules": 1.0}
+SIGMA_INIT = {"nav": 8.0, "pets-nav": 8.0, "minigrid": 1.0, "nav-policy": 1.0, "compiler": 1.0,
+              "molecules": 1.0}
 """The initial spread of the population methods per family (the authors' sigma_init)."""
 PAPER_RS_SIGMA = 1.0
 """The authors' random shooting on the navigation tasks: every action from N(0, 1) (their
@@ -96,6 +98,12 @@ hardly shrinks, while the warm start refines around a leaf's best samples (16 se
 FourRooms 0 % with persist against 62.5 % without)."""
 
 
+RECOMMENDED_CONTROL_LAP3: dict[str, Any] = {**RECOMMENDED_PLANNING_LAP3, "sigma_min": 0.0}
+"""lap3's LaP3 for MPC on the control tasks (appendix C): the planning preset without the
+authors' step-size floor of 1, which exceeds the whole prior spread of the actions there (a
+quarter of the action range, 0.5 on most tasks) and would drive every warm start to the bounds."""
+
+
 @dataclass(frozen=True)
 class Preset:
     """What a preset sets for one method on one task.
@@ -140,10 +148,14 @@ def lap3_options(name: str, family: str = "synthetic", task: str | None = None) 
     """
     check_preset(name)
     _check_family(family)
+    if family == "pets-nav":  # planning in a learned model of a navigation task: as navigation
+        family, task = "nav", (task or "").removeprefix("pets-")
     if family == "synthetic":
         return {**PAPER_LAP3, "cp": 1.0} if name == "paper" else {}
-    if name == "recommended" and family in ("nav", "control", "pets"):
+    if name == "recommended" and family == "nav":
         return {**RECOMMENDED_PLANNING_LAP3, "latent": "features"}
+    if name == "recommended" and family in ("control", "pets"):
+        return {**RECOMMENDED_CONTROL_LAP3, "latent": "features"}
     if family == "molecules":
         if name == "paper":
             return {**PAPER_LAP3, "latent": "features", "cp": MOLECULE_CP}
@@ -199,9 +211,9 @@ def preset(name: str, method: str, family: str = "synthetic", task: str | None =
         opts = {}
     planner: dict[str, Any] = {}
     task_opts: dict[str, Any] = {}
-    if family in ("nav", "minigrid", "compiler", "molecules") and method != "lap3":
+    if family in ("nav", "minigrid", "compiler", "molecules", "control") and method != "lap3":
         task_opts["latent"] = "none"  # only LaP3 partitions on features: skip rendering, the CNN
-    if family == "nav" and name == "recommended":
+    if family in ("nav", "pets-nav") and name == "recommended":
         planner = {"action_corr": ACTION_CORR}
         task_opts["success"] = "strict"
     if name == "paper" and method == "lap3" and family in ("nav", "minigrid", "compiler", "molecules"):

@@ -205,6 +205,9 @@ def _closed_loop_episode(task: Any, planner: Planner, name: str, method: str, pr
         run = runs[-1]
         metrics = {**run.metrics(), "first_return": float(rets[0]), "mean_return": float(rets.mean()),
                    "rollouts": float(sum(r.nfev for r in runs))}
+        summarize = getattr(task, "summarize", None)
+        if callable(summarize):  # e.g. PETS on navigation: the fraction of seeds solved
+            metrics.update({k: float(v) for k, v in summarize(runs).items()})
         trace, nfev = rets, sum(r.nfev for r in runs)
         wall, n_plans = sum(r.wall_s for r in runs), sum(r.n_plans for r in runs)
     else:

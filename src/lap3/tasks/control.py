@@ -28,6 +28,7 @@ REPLAN_EVERY = 5
 """Executed steps between replans (appendix C, table 3)."""
 CONTROL_BUDGET = 500
 """Default rollouts per replanning step."""
+LATENTS = ("states", "none")
 CONTROL_BATCH = 50
 """Default candidates per ask (CEM's population)."""
 
@@ -44,6 +45,9 @@ class ControlTask(GaussianPlan):
         episode_steps: Episode length; None: the task's own (Gymnasium's ``max_episode_steps``).
         sigma0: Prior standard deviation of each action; None: a quarter of the action range.
         threads: Threads of the batched MuJoCo rollout.
+        latent: ``"states"``: rollouts return the simulator's positions and velocities every 10
+            steps and at the end as features, LaP3's partition latent; ``"none"``: no features
+            (LaP3 partitions the plans themselves).
     """
 
     family: ClassVar[str] = "control"
@@ -55,7 +59,7 @@ class ControlTask(GaussianPlan):
     episode_steps: int | None = None  # set in __post_init__
     sigma0: float | None = None  # type: ignore[assignment]
     threads: int = 1
-    partition_latent: str = field(init=False, default="x")
+    latent: str = "states"
     default_budget: int = field(init=False, default=CONTROL_BUDGET)
     default_batch: int = field(init=False, default=CONTROL_BATCH)
     _sim: Any = field(init=False, repr=False, default=None)
@@ -71,6 +75,8 @@ class ControlTask(GaussianPlan):
         if self.replan_every > self.horizon:
             raise ValueError(f"replan_every: expected at most the horizon {self.horizon}, "
                              f"got {self.replan_every}")
+        if self.latent not in LATENTS:
+            raise ValueError(f"latent: expected one of {', '.join(LATENTS)}, got {self.latent!r}")
         self._sim = make_sim(self.task, seed=self.seed, threads=self.threads)
         if self.episode_steps is None:
             self.episode_steps = int(self._sim.episode_steps)
@@ -89,6 +95,11 @@ class ControlTask(GaussianPlan):
         return int(self._sim.action_dim)
 
     @property
+    def partition_latent(self) -> str:
+        """The LaP3 ``latent`` option: ``"features"``, or ``"x"`` without features."""
+        return "x" if self.latent == "none" else "features"
+
+    @property
     def sim(self) -> Any:
         """The simulator (snapshot/restore, step, batched rollout)."""
         return self._sim
@@ -98,10 +109,14 @@ class ControlTask(GaussianPlan):
         self._sim.reset(self.seed)
         return np.asarray(self._sim.snapshot())
 
-    def evaluate(self, state: Any, action_seqs: Any) -> FloatArray:
-        """Returns (B,) of action sequences (B, H, A) from ``state``, in the simulator."""
+    def evaluate(self, state: Any, action_seqs: Any) -> Any:
+        """Returns (B,) of action sequences (B, H, A) from ``state``, in the simulator, and with
+        ``latent="states"`` their features (B, k)."""
         seqs = np.asarray(action_seqs, dtype=float)
-        return np.asarray(self._sim.rollout(state, seqs), dtype=float)
+        if self.latent == "none":
+            return np.asarray(self._sim.rollout(state, seqs), dtype=float)
+        returns, feats = self._sim.rollout(state, seqs, features=True)
+        return np.asarray(returns, dtype=float), np.asarray(feats, dtype=float)
 
     def start(self) -> FloatArray:
         """Reset the true system to the episode's start; its snapshot."""

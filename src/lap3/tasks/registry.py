@@ -66,6 +66,8 @@ TASK_FAMILIES: dict[str, TaskFamily] = {
                           _lazy("lap3.tasks.control:ControlTask"), seeded=True, extra="mujoco"),
     "pets": TaskFamily(_lazy("lap3.tasks.pets:pets_task_names"), _lazy("lap3.tasks.pets:PETSTask"),
                        seeded=True, extra="mujoco"),
+    "pets-nav": TaskFamily(_lazy("lap3.tasks.pets_nav:pets_nav_task_names"),
+                           _lazy("lap3.tasks.pets_nav:PETSNavTask"), seeded=True, extra="torch"),
 }
 
 
@@ -83,7 +85,7 @@ _EXTRA_OF_MODULE: dict[str, str] = {
     "minigrid": "minigrid",
     "gymnasium": "minigrid",
     "matplotlib": "plots",
-    "torch": "rl",
+    "torch": "torch",
     "rdkit": "molecules",
     "selfies": "molecules",
     "stable_baselines3": "rl",
