@@ -65,3 +65,44 @@ def test_pets_task_options_are_checked() -> None:
     task = make_task("pets-pendulum", seed_episodes=0, episode_steps=5)
     with pytest.raises(ValueError, match="too few to fit"):
         task.learn()
+
+
+@pytest.mark.parametrize("nav", ["FourRooms", "SelectObj", "MazeS3"])
+@pytest.mark.parametrize("rule", ["paper", "strict"])
+def test_the_model_scores_paths_by_the_simulators_own_reward_rule(nav: str, rule: str) -> None:
+    """Fed the true simulator's own paths, the model-side scoring gives the simulator's returns."""
+    task = make_task(f"pets-{nav}", seed=0, success=rule, **SMALL)
+    sim, T = task._nav.sim, task.horizon
+    from lap3.envs.nav.sim import NavState
+
+    rng = np.random.default_rng(1)
+    lay = task._nav.layout
+    # random walks from the start and from 1.5 units off the goal (so that some reach it)
+    from lap3.envs.nav.layouts import AGENT_RADIUS, disc_hits, wall_between
+
+    near = next(p for p in lay.goals[0] + 1.5 * np.array([[1, 0], [-1, 0], [0, 1], [0, -1.0]])
+                if not disc_hits(p[None], lay.walls, lay.goals, lay.object_radius,
+                                 radius=AGENT_RADIUS)[0]
+                and not wall_between(p[None], lay.goals[0], lay.walls)[0])
+    A = rng.normal(0, 2.0, (40, T, 2))
+    ro = sim.rollout(task._nav.initial_state(), A)
+    ro_near = sim.rollout(NavState(near), A)
+    paths = np.concatenate([ro.positions[:, 1:], ro_near.positions[:, 1:]])
+    np.testing.assert_allclose(task._returns(paths), np.concatenate([ro.returns, ro_near.returns]),
+                               atol=1e-12)
+    ro = ro_near
+    if nav != "SelectObj":
+        assert ro.success.any() and not ro.success.all()
+
+
+def test_a_pets_navigation_sweep_moves_through_environment_seeds() -> None:
+    task = make_task("pets-FourRooms", seed=0, episodes=3, **SMALL)
+    ep = run_episode(task, "cem", preset=None, budget=20, batch_size=10, seed=0)
+    assert ep.trace.shape == (3,) and 3 <= task.n_transitions <= 3 * task.horizon
+    assert task.fits[-1]["transitions"] < task.n_transitions  # the last seed's data came after
+    starts = [make_task("FourRooms", seed=j).initial_state().pos for j in range(3)]
+    assert task._nav.seed == 2 and np.allclose(task._nav.initial_state().pos, starts[2])
+    # one plan per seed, executed to its end (250 steps, or fewer when the goal is reached)
+    assert ep.nfev == 3 * 20 and len(task.fits) == 2  # nothing to fit before the first seed
+    assert ep.metrics["seeds"] == 3
+    assert ep.metrics["success"] == pytest.approx(np.mean(ep.trace > 0))

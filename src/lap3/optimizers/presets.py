@@ -98,10 +98,16 @@ hardly shrinks, while the warm start refines around a leaf's best samples (16 se
 FourRooms 0 % with persist against 62.5 % without)."""
 
 
-RECOMMENDED_CONTROL_LAP3: dict[str, Any] = {**RECOMMENDED_PLANNING_LAP3, "sigma_min": 0.0}
+RECOMMENDED_CONTROL_LAP3: dict[str, Any] = {**RECOMMENDED_PLANNING_LAP3, "sigma_min": 0.0,
+                                             "persist": True}
 """lap3's LaP3 for MPC on the control tasks (appendix C): the planning preset without the
 authors' step-size floor of 1, which exceeds the whole prior spread of the actions there (a
-quarter of the action range, 0.5 on most tasks) and would drive every warm start to the bounds."""
+quarter of the action range, 0.5 on most tasks) and would drive every warm start to the bounds,
+and with persistent CMA-ES runs (a leaf's run goes on while it is selected: with 200 rollouts
+per replan a fresh run per selection never gets past its first generation). Chosen on tuning
+seeds 100-105 of walker2d and halfcheetah (300 steps, 200 rollouts per replan) among persistent
+runs, 20 candidates per ask, Cp 0 and partitioning the plans instead of the rollout states:
+persistent runs moved walker2d from 56 +- 16 behind CEM to level (README, "Measured: control")."""
 
 
 @dataclass(frozen=True)
