@@ -15,8 +15,11 @@ resumes. The paper's table 3 is printed beside ours: its rows are PETS(RS), PETS
 and it gives no episode lengths or budgets, so it compares in kind only.
 
 Labels: a registered method with its recommended preset (``random``, ``cem``, ``icem``,
-``lap3``), and modifiers ``-x`` (LaP3 partitions the plans, not the rollout states) and
-``-<option>=<value>`` for any method option.
+``lap3``), and modifiers ``-x`` (LaP3 partitions the plans, as its recommended preset does),
+``-states`` (LaP3 partitions the rollouts' positions and velocities every 10 steps) and
+``-<option>=<value>`` for any method option. Until 2026-12-23 23:00 ``lap3`` partitioned the states
+(the records were relabelled ``lap3-states``), and before that it ran a fresh CMA-ES per
+selection (``lap3-persist=false-states``).
 """
 
 from __future__ import annotations
@@ -32,7 +35,7 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import numpy as np  # noqa: E402
 
 from _trials import load_rows, run_missing  # noqa: E402
-from lap3.runner.tables_control import CONTROL_COLUMNS, PAPER_TABLE3  # noqa: E402
+from lap3.runner.tables_control import CONTROL_COLUMNS, PAPER_TABLE3, episode_steps  # noqa: E402
 
 METHODS = ("random", "cem", "icem", "lap3")
 PAPER_ROW = {"random": "RS", "cem": "CEM", "lap3": "LaP3"}
@@ -52,6 +55,8 @@ def method_options(label: str) -> tuple[str, dict[str, Any], dict[str, Any]]:
     for m in mods:
         if m == "x" and base == "lap3":
             task_opts["latent"] = "none"
+        elif m == "states" and base == "lap3":
+            task_opts["latent"] = "states"
         elif "=" in m:
             try:
                 key, value = parse_option(m)
@@ -72,7 +77,7 @@ def one(task: str, label: str, seed: int, setting: str, budget: int, steps: int,
 
     warnings.filterwarnings("ignore", message="MuJoCo: compiler attribute")
     method, opts, task_opts = method_options(label)
-    task_opts = {**task_opts, "episode_steps": steps, "horizon": horizon}
+    task_opts = {**task_opts, "episode_steps": episode_steps(task, steps), "horizon": horizon}
     name = task
     if setting == "pets":
         import torch
@@ -137,7 +142,9 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=8)
     ap.add_argument("--first-seed", type=int, default=0)
     ap.add_argument("--budget", type=int, default=200, help="rollouts per replanning step")
-    ap.add_argument("--steps", type=int, default=300, help="steps per episode")
+    ap.add_argument("--steps", type=int, default=300,
+                    help="steps per episode, at most the task's own (reacher 50, pusher 100, "
+                         "pendulum and acrobot 200)")
     ap.add_argument("--horizon", type=int, default=30, help="planning horizon")
     ap.add_argument("--episodes", type=int, default=5, help="PETS: MPC episodes per trial")
     ap.add_argument("--workers", type=int, default=2)
@@ -168,7 +175,7 @@ def main() -> None:
                             extra=(args.setting, args.budget, args.steps, args.horizon, args.episodes))
     rows = [r for r in rows if r["seed"] in seeds]
     print(f"setting {args.setting}; {args.budget} rollouts per replan, horizon {args.horizon}, "
-          f"replan every 5, {args.steps}-step episodes"
+          f"replan every 5, episodes of at most {args.steps} steps"
           + (f", {args.episodes} PETS episodes after 1 random" if args.setting == "pets" else ""))
     table(rows, methods, tasks, args.against)
 

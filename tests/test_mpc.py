@@ -140,3 +140,51 @@ def test_control_task_options_are_checked() -> None:
             make_task("pendulum", **kw)
     with pytest.raises(ValueError, match="unknown task"):
         make_task("pendulumm")
+
+
+def test_control_task_executes_from_the_true_state_whatever_the_planner_rolled_out() -> None:
+    from lap3 import make_task
+    from lap3.envs.control_sims import make_sim
+
+    task = make_task("halfcheetah", seed=4)
+    s0 = task.start()
+    a = np.full(task.action_dim, 0.3)
+    task.execute(a)
+    elsewhere = s0.copy()
+    elsewhere[1:4] += 0.2  # the planner may roll out from any state, e.g. a stale one
+    task.evaluate(elsewhere, np.zeros((2, 5, task.action_dim)))
+    r, term, s2 = task.execute(a)
+    truth = make_sim("halfcheetah", seed=4)
+    truth.reset(4)
+    rewards = [truth.step(a)[0] for _ in range(2)]
+    assert r == rewards[1] and not term
+    np.testing.assert_array_equal(s2, truth.snapshot())
+
+
+def test_control_presets_and_the_table3_experiment() -> None:
+    from lap3.optimizers.presets import preset
+    from lap3.runner import Job, get_experiment, run_trial
+
+    rec = preset("recommended", "lap3", "control")
+    assert rec.method["sigma_min"] == 0.0 and rec.method["persist"] is True
+    assert rec.task == {"latent": "none"}  # partitions the plans
+    assert preset("recommended", "cem", "control").task == {"latent": "none"}
+    exp = get_experiment("table3-small")
+    assert exp.kind == "plan" and exp.primary == "return" and exp.columns == [
+        "pendulum", "inverted_pendulum"]
+    assert {r.row for r in get_experiment("table3").reference} == {"RS", "CEM", "LaP3"}
+    s = exp.setting("LaP3", "pendulum")
+    assert s is not None
+    out = run_trial(Job(s, 1))
+    ep = run_episode("pendulum", "lap3", preset=None, budget=s.budget, seed=1,
+                     options=dict(s.options), task_options=dict(s.task_kwargs))
+    assert out.metrics["return"] == ep.value and out.nfev == 100 * (100 // 5)
+
+
+def test_the_tables_know_each_tasks_episode_length() -> None:
+    from lap3.envs.control_sims import CONTROL_TASKS, make_sim
+    from lap3.runner.tables_control import CONTROL_COLUMNS, episode_steps
+
+    assert CONTROL_COLUMNS == CONTROL_TASKS
+    for t in CONTROL_TASKS:
+        assert episode_steps(t, 10_000) == make_sim(t).episode_steps

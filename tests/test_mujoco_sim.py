@@ -150,11 +150,23 @@ def test_observation_of_any_state_is_gymnasiums(pair: tuple[MujocoSim, Any]) -> 
 @pytest.mark.filterwarnings("default")
 def test_mujoco_warnings_are_python_warnings_not_a_log_file(
         tmp_path: Any, monkeypatch: pytest.MonkeyPatch) -> None:
+    import warnings
+
+    import mujoco
+
+    from lap3.envs.mujoco_sim import _mujoco_warnings
+
     monkeypatch.chdir(tmp_path)
-    with pytest.warns(UserWarning, match="MuJoCo: .*settotalmass"):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # Gymnasium's deprecated 'settotalmass' is dropped
         MujocoSim("HalfCheetah-v5")
-    MujocoSim("reacher")  # its own compiled copy of the model
+        MujocoSim("reacher")  # its own compiled copy of the model
     assert list(tmp_path.iterdir()) == []  # no MUJOCO_LOG.TXT where the user works
+    with _mujoco_warnings():  # any other MuJoCo warning reaches the user as a Python warning
+        handler = mujoco.get_mju_user_warning()
+        with pytest.warns(UserWarning, match="MuJoCo: Inertia matrix"):
+            handler("Inertia matrix is too close to singular")
+    assert mujoco.get_mju_user_warning() is not handler  # and the handler is put back
 
 
 def test_unknown_tasks_and_threads_are_refused() -> None:

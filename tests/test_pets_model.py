@@ -152,7 +152,7 @@ def test_ts_inf_particle_keeps_its_member() -> None:
 
 
 def test_propagate_returns_each_particles_visited_states() -> None:
-    H, B = 5, 2
+    H, B = 5, 3
     m = hand_built([[1.0], [-1.0]], [0.0, 0.0])  # member 0 adds 1 per step, member 1 takes 1
     seqs = np.zeros((B, H, 1))
     ret, states = m.propagate(np.full(1, 0.5), seqs, particles=4, per_particle=True, seed=0,

@@ -29,13 +29,22 @@ from lap3.space import FloatArray
 __all__ = ["TASKS", "MujocoSim", "make_env"]
 
 
+KNOWN_MODEL_WARNING = "'settotalmass' is deprecated"
+"""The one warning every Gymnasium v5 model raises when it compiles (an attribute of its XML that
+MuJoCo has deprecated); dropped, as it says nothing about the user's run."""
+
+
 @contextmanager
 def _mujoco_warnings() -> Iterator[None]:
     """MuJoCo's own warnings as Python warnings while inside (instead of MUJOCO_LOG.TXT)."""
     import mujoco
 
+    def warn(msg: str) -> None:
+        if KNOWN_MODEL_WARNING not in msg:
+            warnings.warn(f"MuJoCo: {msg}", stacklevel=2)
+
     previous = mujoco.get_mju_user_warning()
-    mujoco.set_mju_user_warning(lambda msg: warnings.warn(f"MuJoCo: {msg}", stacklevel=2))
+    mujoco.set_mju_user_warning(warn)
     try:
         yield
     finally:

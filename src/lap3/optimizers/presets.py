@@ -104,10 +104,13 @@ RECOMMENDED_CONTROL_LAP3: dict[str, Any] = {**RECOMMENDED_PLANNING_LAP3, "sigma_
 authors' step-size floor of 1, which exceeds the whole prior spread of the actions there (a
 quarter of the action range, 0.5 on most tasks) and would drive every warm start to the bounds,
 and with persistent CMA-ES runs (a leaf's run goes on while it is selected: with 200 rollouts
-per replan a fresh run per selection never gets past its first generation). Chosen on tuning
-seeds 100-105 of walker2d and halfcheetah (300 steps, 200 rollouts per replan) among persistent
-runs, 20 candidates per ask, Cp 0 and partitioning the plans instead of the rollout states:
-persistent runs moved walker2d from 56 +- 16 behind CEM to level (README, "Measured: control")."""
+per replan a fresh run per selection never gets past its first generation). The recommended
+preset also partitions the plans themselves rather than the rollouts' states (the task option
+``latent="none"``, see :func:`preset`). Chosen on tuning seeds 100-105 (300 steps, 200 rollouts
+per replan) of walker2d and halfcheetah among persistent runs, 20 candidates per ask, Cp 0 and
+the two latents, then of inverted_pendulum among the last three: persistent runs moved
+walker2d from 56 +- 16 behind CEM to level, and partitioning the plans was the one setting
+level with or ahead of CEM on all three tasks (README, "Measured: control")."""
 
 
 @dataclass(frozen=True)
@@ -219,6 +222,8 @@ def preset(name: str, method: str, family: str = "synthetic", task: str | None =
     task_opts: dict[str, Any] = {}
     if family in ("nav", "minigrid", "compiler", "molecules", "control") and method != "lap3":
         task_opts["latent"] = "none"  # only LaP3 partitions on features: skip rendering, the CNN
+    if family == "control" and method == "lap3" and name == "recommended":
+        task_opts["latent"] = "none"  # the plans partition better than the rollout states
     if family in ("nav", "pets-nav") and name == "recommended":
         planner = {"action_corr": ACTION_CORR}
         task_opts["success"] = "strict"

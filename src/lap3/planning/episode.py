@@ -200,6 +200,7 @@ def _closed_loop_episode(task: Any, planner: Planner, name: str, method: str, pr
     ``x``, ``value`` and ``return`` are the last episode's, ``trace`` every episode's return.
     """
     if isinstance(task, LearningTask):
+        t0 = time.perf_counter()
         runs = run_learning(task, planner, progress=progress)
         rets = np.array([r.episode_return for r in runs])
         run = runs[-1]
@@ -209,7 +210,7 @@ def _closed_loop_episode(task: Any, planner: Planner, name: str, method: str, pr
         if callable(summarize):  # e.g. PETS on navigation: the fraction of seeds solved
             metrics.update({k: float(v) for k, v in summarize(runs).items()})
         trace, nfev = rets, sum(r.nfev for r in runs)
-        wall, n_plans = sum(r.wall_s for r in runs), sum(r.n_plans for r in runs)
+        wall, n_plans = time.perf_counter() - t0, sum(r.n_plans for r in runs)  # fits included
     else:
         run = run_mpc(task, planner, progress=progress)
         metrics, trace, nfev = run.metrics(), np.cumsum(run.rewards), run.nfev

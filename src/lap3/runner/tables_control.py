@@ -5,7 +5,8 @@ plan 30 steps, execute 5, replan, with the setting's budget of rollouts per repl
 table reports the mean episode return. ``table3`` plans in the true simulator (the oracle
 setting). The paper's rows are PETS(RS), PETS(CEM) and LaP3, and its text mixes the oracle and
 the learned-model setting; its values are printed beside ours as the reference of the same-named
-rows for comparison in kind only (its episode lengths and budgets are not given).
+rows for comparison in kind only (its episode lengths and budgets are not given; ours are at
+most 300 steps, 200 rollouts per replan).
 """
 
 from __future__ import annotations
@@ -20,6 +21,11 @@ CONTROL_COLUMNS = ("swimmer", "acrobot", "hopper", "pendulum", "halfcheetah", "r
                    "ant", "inverted_pendulum", "walker2d")
 """Table 3's tasks in its order (:data:`lap3.envs.control_sims.CONTROL_TASKS`, written out so
 that registering the tables needs no MuJoCo)."""
+TASK_STEPS = {"reacher": 50, "pusher": 100, "pendulum": 200, "acrobot": 200}
+"""Episode lengths of the tasks that end before 1000 steps (Gymnasium's ``max_episode_steps``;
+written out so that registering the tables needs no MuJoCo)."""
+CONTROL_STEPS = 300
+"""Steps per episode in the tables, at most the task's own (the paper does not give its own)."""
 CONTROL_BUDGET = 200
 """Rollouts per replanning step in the tables (2 CPU cores; the paper does not give its own)."""
 CONTROL_TRIALS = 8
@@ -44,17 +50,23 @@ def _row(label: str, method: str, name: str = "recommended", **extra: Any) -> Ro
     return (label, method, {**p.method, **p.planner, **extra})
 
 
+def episode_steps(task: str, steps: int = CONTROL_STEPS) -> int:
+    """``steps``, at most the task's own episode length."""
+    return min(steps, TASK_STEPS.get(task, 1000))
+
+
 def control_grid(rows: Sequence[Row], tasks: Sequence[str] = CONTROL_COLUMNS,
-                 budget: int = CONTROL_BUDGET,
-                 task_kwargs: Mapping[str, Any] | None = None) -> tuple[Setting, ...]:
-    """Settings of a control table: one per (row, task)."""
-    kw = tuple((task_kwargs or {}).items())
-    return tuple(Setting(t, kw, method, tuple(opts.items()), budget, row, t)
+                 budget: int = CONTROL_BUDGET, steps: int = CONTROL_STEPS) -> tuple[Setting, ...]:
+    """Settings of a control table: one per (row, task), episodes of at most ``steps``."""
+    return tuple(Setting(t, (("episode_steps", episode_steps(t, steps)),), method,
+                         tuple(opts.items()), budget, row, t)
                  for row, method, opts in rows for t in tasks)
 
 
-ROWS: tuple[Row, ...] = (_row("RS", "random"), _row("CEM", "cem"), _row("iCEM", "icem"),
-                         _row("LaP3", "lap3"))
+ROWS: tuple[Row, ...] = (_row("RS", "random"), _row("CEM", "cem"),
+                         _row("iCEM", "icem", noise_beta=0.25), _row("LaP3", "lap3"))
+"""iCEM with noise colour 0.25: with its default 2 it trailed CEM by far on halfcheetah (537 +-
+89 against 1301 +- 113 over 8 seeds, 300 steps, 200 rollouts per replan)."""
 
 
 def _register(name: str, description: str, rows: Sequence[Row], trials: int = CONTROL_TRIALS,
@@ -69,7 +81,8 @@ def _register(name: str, description: str, rows: Sequence[Row], trials: int = CO
 
 
 _register("table3", "MuJoCo and classic control by MPC in the true simulator (appendix table 3): "
-          "RS, CEM, iCEM, LaP3, 200 rollouts per replan, mean episode return", ROWS)
+          "RS, CEM, iCEM, LaP3, 200 rollouts per replan, episodes of at most 300 steps, mean "
+          "episode return", ROWS)
 _register("table3-small", "MPC on pendulum and inverted_pendulum, 100-step episodes, 2 trials "
           "(a quick demo)", ROWS, trials=2, tasks=("pendulum", "inverted_pendulum"), budget=100,
-          task_kwargs={"episode_steps": 100})
+          steps=100)
