@@ -35,8 +35,51 @@ def _child_seed(*key: int) -> int:
     return int(np.random.SeedSequence(list(key)).generate_state(1, dtype=np.uint32)[0])
 
 
+def check_sizes(task: Any, names: tuple[str, ...]) -> None:
+    """ValueError unless each named attribute of ``task`` is a positive integer, and its
+    ``particles`` a multiple of the 5 ensemble members."""
+    for k in names:
+        v = getattr(task, k)
+        if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
+            raise ValueError(f"{k}: expected a positive integer, got {v!r}")
+    if task.particles % 5:
+        raise ValueError(f"particles: expected a multiple of the 5 ensemble members, got "
+                         f"{task.particles}")
+
+
+class LearnedModel:
+    """What the PETS tasks share (a mixin): the ensemble ``_model``, the executed transitions
+    ``_data`` (tuples of arrays, the model's ``fit`` arguments in order), the fit histories
+    ``fits``, the trial's ``seed`` and the ``epochs`` per refit."""
+
+    _model: Any
+    _data: list[tuple[Any, ...]]
+    fits: list[dict[str, Any]]
+    seed: int
+    epochs: int
+
+    @property
+    def model(self) -> Any:
+        """The :class:`lap3.models.DynamicsModel`."""
+        return self._model
+
+    @property
+    def n_transitions(self) -> int:
+        """Transitions collected so far."""
+        return len(self._data)
+
+    def _refit(self) -> dict[str, Any]:
+        """Fit the model (warm) on all the data; the history, also kept in ``fits``."""
+        columns = (np.asarray(c, dtype=float) for c in zip(*self._data, strict=True))
+        hist: dict[str, Any] = self._model.fit(*columns, epochs=self.epochs, patience=5,
+                                               seed=_child_seed(self.seed, 4, len(self.fits)))
+        hist["transitions"] = len(self._data)
+        self.fits.append(hist)
+        return hist
+
+
 @dataclass(eq=False)
-class PETSTask(GaussianPlan):
+class PETSTask(LearnedModel, GaussianPlan):
     """A PETS trial on a control task (see the module docstring).
 
     Attributes:
@@ -85,16 +128,11 @@ class PETSTask(GaussianPlan):
         if name not in CONTROL_TASKS:
             raise ValueError(f"task: expected {PREFIX}<task> with a task of "
                              f"{', '.join(CONTROL_TASKS)}, got {self.task!r}")
-        for k in ("episodes", "horizon", "replan_every", "particles", "hidden", "layers", "epochs"):
-            v = getattr(self, k)
-            if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
-                raise ValueError(f"{k}: expected a positive integer, got {v!r}")
+        check_sizes(self, ("episodes", "horizon", "replan_every", "particles", "hidden", "layers",
+                           "epochs"))
         if isinstance(self.seed_episodes, bool) or not isinstance(self.seed_episodes, int) \
                 or self.seed_episodes < 0:
             raise ValueError(f"seed_episodes: expected an integer >= 0, got {self.seed_episodes!r}")
-        if self.particles % 5:
-            raise ValueError(f"particles: expected a multiple of the 5 ensemble members, got "
-                             f"{self.particles}")
         if self.replan_every > self.horizon:
             raise ValueError(f"replan_every: expected at most the horizon {self.horizon}, "
                              f"got {self.replan_every}")
@@ -119,16 +157,6 @@ class PETSTask(GaussianPlan):
     def action_dim(self) -> int:
         """Size of one action."""
         return int(self._sim.action_dim)
-
-    @property
-    def model(self) -> Any:
-        """The :class:`lap3.models.DynamicsModel`."""
-        return self._model
-
-    @property
-    def n_transitions(self) -> int:
-        """Transitions collected so far."""
-        return len(self._data)
 
     # -- the true system --------------------------------------------------------------------
     def _clip(self, a: Any) -> FloatArray:
@@ -173,12 +201,7 @@ class PETSTask(GaussianPlan):
         if len(self._data) < 10:
             raise ValueError(f"learn: {len(self._data)} transitions are too few to fit the model; "
                              "use seed_episodes >= 1 or longer episodes")
-        obs, act, nxt, rew = (np.asarray(c, dtype=float) for c in zip(*self._data, strict=True))
-        hist = self._model.fit(obs, act, nxt, rew, epochs=self.epochs, patience=5,
-                               seed=_child_seed(self.seed, 4, len(self.fits)))
-        hist["transitions"] = len(self._data)
-        self.fits.append(hist)
-        return hist
+        return self._refit()
 
     def evaluate(self, state: Any, action_seqs: Any) -> FloatArray:
         """Expected returns (B,) of sequences (B, H, A) from observation ``state`` in the model."""

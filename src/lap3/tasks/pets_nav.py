@@ -26,16 +26,13 @@ import numpy as np
 from lap3.space import FloatArray
 from lap3.tasks.base import GaussianPlan
 from lap3.tasks.nav import FRAME_EVERY, NAV_TASKS, SIGMA_INIT
+from lap3.tasks.pets import LearnedModel, _child_seed, check_sizes
 
 PREFIX = "pets-"
 
 
-def _child_seed(*key: int) -> int:
-    return int(np.random.SeedSequence(list(key)).generate_state(1, dtype=np.uint32)[0])
-
-
 @dataclass(eq=False)
-class PETSNavTask(GaussianPlan):
+class PETSNavTask(LearnedModel, GaussianPlan):
     """A PETS sweep over navigation seeds (see the module docstring).
 
     Attributes:
@@ -67,7 +64,7 @@ class PETSNavTask(GaussianPlan):
     fits: list[dict[str, Any]] = field(init=False, repr=False, default_factory=list)
     _nav: Any = field(init=False, repr=False, default=None)
     _model: Any = field(init=False, repr=False, default=None)
-    _data: list[tuple[FloatArray, FloatArray, FloatArray]] = field(
+    _data: list[tuple[Any, ...]] = field(
         init=False, repr=False, default_factory=list)
     _state: Any = field(init=False, repr=False, default=None)
     _n_started: int = field(init=False, repr=False, default=0)
@@ -78,13 +75,7 @@ class PETSNavTask(GaussianPlan):
         if name not in NAV_TASKS:
             raise ValueError(f"task: expected {PREFIX}<task> with a task of {', '.join(NAV_TASKS)}, "
                              f"got {self.task!r}")
-        for k in ("episodes", "particles", "hidden", "layers", "epochs"):
-            v = getattr(self, k)
-            if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
-                raise ValueError(f"{k}: expected a positive integer, got {v!r}")
-        if self.particles % 5:
-            raise ValueError(f"particles: expected a multiple of the 5 ensemble members, got "
-                             f"{self.particles}")
+        check_sizes(self, ("episodes", "particles", "hidden", "layers", "epochs"))
         from lap3.models import DynamicsModel
         from lap3.tasks.nav import NavObjective
 
@@ -107,16 +98,6 @@ class PETSNavTask(GaussianPlan):
     def episode_steps(self) -> int:
         """T."""
         return self.horizon
-
-    @property
-    def model(self) -> Any:
-        """The :class:`lap3.models.DynamicsModel`."""
-        return self._model
-
-    @property
-    def n_transitions(self) -> int:
-        """Transitions collected so far."""
-        return len(self._data)
 
     # -- the true system --------------------------------------------------------------------
     def start(self) -> FloatArray:
@@ -151,12 +132,7 @@ class PETSNavTask(GaussianPlan):
         """Refit the ensemble on every executed transition (nothing before the first seed)."""
         if len(self._data) < 10:
             return {"transitions": len(self._data), "fitted": False}
-        obs, act, nxt = (np.asarray(c, dtype=float) for c in zip(*self._data, strict=True))
-        hist = self._model.fit(obs, act, nxt, epochs=self.epochs, patience=5,
-                               seed=_child_seed(self.seed, 4, len(self.fits)))
-        hist["transitions"] = len(self._data)
-        self.fits.append(hist)
-        return hist
+        return self._refit()
 
     def _returns(self, paths: FloatArray) -> FloatArray:
         """The task's reward rule on predicted paths (N, T, 2): returns (N,)."""
