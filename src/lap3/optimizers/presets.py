@@ -196,7 +196,8 @@ def preset(name: str, method: str, family: str = "synthetic", task: str | None =
     Args:
         name: ``"paper"`` or ``"recommended"``.
         method: A registered optimiser name; methods without tuned settings get none.
-        family: ``"synthetic"``, ``"nav"``, ``"nav-policy"`` or ``"minigrid"``.
+        family: One of :data:`FAMILIES` (``"synthetic"``, ``"nav"``, ``"minigrid"``,
+            ``"control"``, ``"pets"``, ``"pets-nav"``, ...).
         task: The task name (Cp differs on SelectObj).
 
     Raises:
