@@ -41,7 +41,8 @@ METHODS = ("random", "cem", "icem", "lap3")
 PAPER_ROW = {"random": "RS", "cem": "CEM", "lap3": "LaP3"}
 """Our label -> the paper's table 3 row (PETS(RS), PETS(CEM), LaP3)."""
 PETS_SCALE: dict[str, Any] = {"hidden": 64, "layers": 3, "particles": 10, "epochs": 30}
-"""The ensemble at 2-CPU scale (PETS: 200 wide, 4 layers, 20 particles)."""
+"""The ensemble at 2-CPU scale (PETS: 200 wide, 4 layers, 20 particles); fits in minibatches of
+32, the task's default (before 2026-12-23 23:40: 256, records in control_pets_fitbatch256.jsonl)."""
 
 
 def method_options(label: str) -> tuple[str, dict[str, Any], dict[str, Any]]:

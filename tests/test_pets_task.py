@@ -106,3 +106,13 @@ def test_a_pets_navigation_sweep_moves_through_environment_seeds() -> None:
     assert ep.nfev == 3 * 20 and len(task.fits) == 2  # nothing to fit before the first seed
     assert ep.metrics["seeds"] == 3
     assert ep.metrics["success"] == pytest.approx(np.mean(ep.trace > 0))
+
+
+def test_the_fits_use_the_tasks_minibatch_size() -> None:
+    kw = dict(episode_steps=40, **SMALL)
+    a, b = make_task("pets-pendulum", **kw), make_task("pets-pendulum", fit_batch=8, **kw)
+    ha, hb = a.learn(), b.learn()
+    assert ha["transitions"] == hb["transitions"] == 40  # the same seed episode
+    assert ha["train_loss"] != hb["train_loss"]  # 2 minibatches per epoch against 5
+    with pytest.raises(ValueError, match="fit_batch"):
+        make_task("pets-pendulum", fit_batch=0)

@@ -50,13 +50,14 @@ def check_sizes(task: Any, names: tuple[str, ...]) -> None:
 class LearnedModel:
     """What the PETS tasks share (a mixin): the ensemble ``_model``, the executed transitions
     ``_data`` (tuples of arrays, the model's ``fit`` arguments in order), the fit histories
-    ``fits``, the trial's ``seed`` and the ``epochs`` per refit."""
+    ``fits``, the trial's ``seed``, the ``epochs`` per refit and their minibatch size."""
 
     _model: Any
     _data: list[tuple[Any, ...]]
     fits: list[dict[str, Any]]
     seed: int
     epochs: int
+    fit_batch: int
 
     @property
     def model(self) -> Any:
@@ -72,6 +73,7 @@ class LearnedModel:
         """Fit the model (warm) on all the data; the history, also kept in ``fits``."""
         columns = (np.asarray(c, dtype=float) for c in zip(*self._data, strict=True))
         hist: dict[str, Any] = self._model.fit(*columns, epochs=self.epochs, patience=5,
+                                               batch_size=self.fit_batch,
                                                seed=_child_seed(self.seed, 4, len(self.fits)))
         hist["transitions"] = len(self._data)
         self.fits.append(hist)
@@ -92,6 +94,7 @@ class PETSTask(LearnedModel, GaussianPlan):
         particles: TS-inf particles per candidate (a multiple of 5).
         hidden, layers: Width and depth of each member (PETS: 200 and 4).
         epochs: Training epochs per refit (early stopping after 5 without improvement).
+        fit_batch: Minibatch size of the fits (PETS's 32).
         sigma0: Prior standard deviation of each action; None: a quarter of the action range.
     """
 
@@ -108,6 +111,7 @@ class PETSTask(LearnedModel, GaussianPlan):
     hidden: int = 200
     layers: int = 4
     epochs: int = 50
+    fit_batch: int = 32
     sigma0: float | None = None  # type: ignore[assignment]
     partition_latent: str = field(init=False, default="x")
     default_budget: int = field(init=False, default=200)
@@ -129,7 +133,7 @@ class PETSTask(LearnedModel, GaussianPlan):
             raise ValueError(f"task: expected {PREFIX}<task> with a task of "
                              f"{', '.join(CONTROL_TASKS)}, got {self.task!r}")
         check_sizes(self, ("episodes", "horizon", "replan_every", "particles", "hidden", "layers",
-                           "epochs"))
+                           "epochs", "fit_batch"))
         if isinstance(self.seed_episodes, bool) or not isinstance(self.seed_episodes, int) \
                 or self.seed_episodes < 0:
             raise ValueError(f"seed_episodes: expected an integer >= 0, got {self.seed_episodes!r}")

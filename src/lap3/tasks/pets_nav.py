@@ -40,7 +40,8 @@ class PETSNavTask(LearnedModel, GaussianPlan):
         seed: Seed of the trial: the model's weights and fits (the plans follow the planner's).
         episodes: Environment seeds planned in turn, ``first_env_seed`` onwards.
         first_env_seed: The first environment seed.
-        particles, hidden, layers, epochs: The ensemble (see :class:`lap3.tasks.pets.PETSTask`).
+        particles, hidden, layers, epochs, fit_batch: The ensemble and its fits (see
+            :class:`lap3.tasks.pets.PETSTask`).
         success: The success rule, ``"paper"`` or ``"strict"`` (:data:`lap3.tasks.nav.SUCCESS_RULES`),
             in the true simulator and in the model's scoring alike.
     """
@@ -55,6 +56,7 @@ class PETSNavTask(LearnedModel, GaussianPlan):
     hidden: int = 64
     layers: int = 3
     epochs: int = 30
+    fit_batch: int = 32
     sigma0: float = SIGMA_INIT
     success: str = "paper"
     action_dim: int = field(init=False, default=2)
@@ -75,7 +77,7 @@ class PETSNavTask(LearnedModel, GaussianPlan):
         if name not in NAV_TASKS:
             raise ValueError(f"task: expected {PREFIX}<task> with a task of {', '.join(NAV_TASKS)}, "
                              f"got {self.task!r}")
-        check_sizes(self, ("episodes", "particles", "hidden", "layers", "epochs"))
+        check_sizes(self, ("episodes", "particles", "hidden", "layers", "epochs", "fit_batch"))
         from lap3.models import DynamicsModel
         from lap3.tasks.nav import NavObjective
 
