@@ -483,7 +483,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
           + (f", planner {ep.planner_options}" if ep.planner_options else ""))
     if ep.note:
         print(f"note        {ep.note}")
-    print(f"success     {'yes' if out['success'] else 'no'}")
+    rate = float(out["success"])  # a fraction for a sweep of episodes (PETS on navigation)
+    said = ("yes" if rate else "no") if rate in (0.0, 1.0) else f"{100 * rate:.1f} % of the episodes"
+    print(f"success     {said}")
     length = f" (episode length {int(out['end_t'])})" if "end_t" in out else ""
     print(f"return      {out['return']:.6g}{length}")
     print(f"rollouts    {ep.nfev}")
