@@ -117,6 +117,32 @@ def test_threads_give_the_same_returns(sim: ControlSim) -> None:
     two = make_sim(sim.name, seed=3, threads=2)
     A = acts(sim, (16, 6), seed=7)
     np.testing.assert_array_equal(sim.rollout(sim.snapshot(), A), two.rollout(two.snapshot(), A))
+    per_thread = getattr(two, "_thread_data", None)
+    if per_thread is not None:  # MuJoCo: threads sharing one MjData would race
+        assert len({id(d) for d in per_thread}) == 2
+
+
+def test_rollout_features_are_the_states_after_every_tenth_step_and_the_last(
+        sim: ControlSim) -> None:
+    from lap3.envs.control_sims import feature_steps
+
+    assert feature_steps(25) == [9, 19, 24] and feature_steps(10) == [9]
+    sim.reset(5)
+    s0 = sim.snapshot()
+    A = acts(sim, (3, 25), seed=8)
+    returns, feats = sim.rollout(s0, A, features=True)
+    np.testing.assert_array_equal(returns, sim.rollout(s0, A))
+    data = getattr(sim, "data", None)
+    for b in range(3):
+        sim.restore(s0)
+        states = []
+        for a in A[b]:
+            sim.step(a)
+            states.append(np.concatenate([data.qpos, data.qvel]) if data is not None
+                          else sim.snapshot())
+        want = np.concatenate([states[t] for t in (9, 19, 24)])
+        np.testing.assert_allclose(feats[b], want, rtol=0, atol=1e-9)
+    sim.restore(s0)
 
 
 def test_bad_inputs_name_the_problem(sim: ControlSim) -> None:
