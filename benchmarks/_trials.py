@@ -52,6 +52,14 @@ def episode_row(task: str, label: str, seed: int, budget: int, method: str, opts
             "success": ep.metrics["success"], "return": ep.metrics["return"], "wall": ep.wall_s}
 
 
+def paired_diffs(by: dict[tuple[str, str, int], dict[str, Any]], task: str, method: str,
+                 against: str, key: str) -> list[float]:
+    """``method``'s ``key`` minus ``against``'s on the seeds both ran on ``task`` (``by`` maps
+    (task, method, seed) to a record)."""
+    return [r[key] - by[(task, against, s)][key] for (t, m, s), r in by.items()
+            if t == task and m == method and (task, against, s) in by]
+
+
 def part_timer(parts: dict[str, float]) -> Callable[[str, Callable[..., Any]], Callable[..., Any]]:
     """``timed(name, fn)`` wraps ``fn`` so that its wall time adds up in ``parts[name]``."""
     def timed(name: str, fn: Callable[..., Any]) -> Callable[..., Any]:

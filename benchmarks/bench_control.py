@@ -34,7 +34,7 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import numpy as np  # noqa: E402
 
-from _trials import load_rows, run_missing  # noqa: E402
+from _trials import load_rows, paired_diffs, run_missing  # noqa: E402
 from lap3.runner.tables_control import CONTROL_COLUMNS, PAPER_TABLE3, episode_steps  # noqa: E402
 
 METHODS = ("random", "cem", "icem", "lap3")
@@ -123,8 +123,7 @@ def table(rows: list[dict[str, Any]], methods: list[str], tasks: list[str], agai
                 continue
             cells = []
             for t in tasks:
-                d = np.array([by[(t, m, s)]["return"] - by[(t, against, s)]["return"]
-                              for (tt, mm, s) in by if tt == t and mm == m and (t, against, s) in by])
+                d = np.array(paired_diffs(by, t, m, against, "return"))
                 cells.append(f"{'—':>{w}s}" if len(d) == 0 else
                              "{:+9.1f}±{:6.1f}".format(*_mean_se(d)).rjust(w))
             print(f"{m:22s}" + "".join(cells))

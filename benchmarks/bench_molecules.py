@@ -25,7 +25,7 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import numpy as np  # noqa: E402
 
-from _trials import load_rows, run_missing  # noqa: E402
+from _trials import load_rows, paired_diffs, run_missing  # noqa: E402
 from lap3.molecules.objectives import OBJECTIVES  # noqa: E402  (qed, plogp, then the 7 MPOs)
 
 TABLES = {
@@ -136,8 +136,7 @@ def table(rows: list[dict[str, Any]], methods: list[str], objectives: list[str],
                 continue
             cells = []
             for o in objectives:
-                d = np.array([by[(o, m, s)]["best"] - by[(o, against, s)]["best"]
-                              for (oo, mm, s) in by if oo == o and mm == m and (o, against, s) in by])
+                d = np.array(paired_diffs(by, o, m, against, "best"))
                 cells.append(f"{'—':>17s}" if len(d) == 0 else
                              "{:+9.4f}±{:6.4f}".format(*_mean_se(d)).rjust(17))
             print(f"{m:16s}" + "".join(cells))

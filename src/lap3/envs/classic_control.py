@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from lap3.envs.control_sims import feature_steps
 from lap3.space import FloatArray
 
 
@@ -95,8 +96,6 @@ class _NumpySim:
         clipped. The simulator stays at ``state``. With ``features``: ``(returns, feats)``,
         feats (B, k) the states after the steps of
         :func:`lap3.envs.control_sims.feature_steps`, concatenated."""
-        from lap3.envs.control_sims import feature_steps
-
         A = self._clip(actions, "actions", 3)
         self.restore(state)
         s = np.repeat(self._s[:, None], A.shape[0], axis=1)

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from lap3.envs.control_sims import feature_steps
 from lap3.envs.mujoco_rewards import TASKS, TaskSpec, obs_termination, observation, step_rewards
 from lap3.space import FloatArray
 
@@ -195,8 +196,6 @@ class MujocoSim:
 
         Leaves the simulator at ``state``.
         """
-        from lap3.envs.control_sims import feature_steps
-
         A = self._clip(actions, "actions", "B, H, ")
         self.restore(state)
         B, H, _ = A.shape
