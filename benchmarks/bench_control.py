@@ -41,6 +41,7 @@ METHODS = ("random", "cem", "icem", "lap3")
 PAPER_ROW = {"random": "RS", "cem": "CEM", "lap3": "LaP3"}
 """Our label -> the paper's table 3 row (PETS(RS), PETS(CEM), LaP3)."""
 PETS_SCALE: dict[str, Any] = {"hidden": 64, "layers": 3, "particles": 10, "epochs": 30}
+"""(``--hidden`` and ``--layers`` override the width and depth.)"""
 """The ensemble at 2-CPU scale (PETS: 200 wide, 4 layers, 20 particles); fits in minibatches of
 32, the task's default (before 2026-12-23 23:40: 256, records in control_pets_fitbatch256.jsonl)."""
 
@@ -70,7 +71,7 @@ def method_options(label: str) -> tuple[str, dict[str, Any], dict[str, Any]]:
 
 
 def one(task: str, label: str, seed: int, setting: str, budget: int, steps: int, horizon: int,
-        episodes: int) -> dict[str, Any]:
+        episodes: int, hidden: int = 64, layers: int = 3) -> dict[str, Any]:
     """One trial as a JSON-lines record."""
     import warnings
 
@@ -86,14 +87,15 @@ def one(task: str, label: str, seed: int, setting: str, budget: int, steps: int,
         torch.set_num_threads(1)
         name = f"pets-{task}"
         task_opts.pop("latent", None)
-        task_opts.update(PETS_SCALE, episodes=episodes)
+        task_opts.update(PETS_SCALE, episodes=episodes, hidden=hidden, layers=layers)
     ep = run_episode(name, method, preset=None, budget=budget, seed=seed, options=opts,
                      task_options=task_opts)
     row = {"task": task, "method": label, "seed": seed, "setting": setting, "budget": budget,
            "steps": steps, "horizon": horizon, "return": ep.metrics["return"],
            "ran": ep.metrics["steps"], "wall": ep.wall_s}
     if setting == "pets":
-        row.update(episodes=episodes, returns=[float(v) for v in ep.trace])
+        row.update(episodes=episodes, hidden=hidden, layers=layers,
+                   returns=[float(v) for v in ep.trace])
     return row
 
 
@@ -147,6 +149,10 @@ def main() -> None:
                          "pendulum and acrobot 200)")
     ap.add_argument("--horizon", type=int, default=30, help="planning horizon")
     ap.add_argument("--episodes", type=int, default=5, help="PETS: MPC episodes per trial")
+    ap.add_argument("--hidden", type=int, default=PETS_SCALE["hidden"],
+                    help="PETS: width of each ensemble member (PETS: 200)")
+    ap.add_argument("--layers", type=int, default=PETS_SCALE["layers"],
+                    help="PETS: hidden layers of each member (PETS: 4)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", default=None,
                     help="JSON lines (default benchmarks/results/control_<setting>.jsonl)")
@@ -165,18 +171,22 @@ def main() -> None:
     scale = {"setting": args.setting, "budget": args.budget, "steps": args.steps,
              "horizon": args.horizon}
     if args.setting == "pets":
-        scale["episodes"] = args.episodes
-    rows = [r for r in load_rows(out) if all(r.get(k) == v for k, v in scale.items())]
+        scale.update(episodes=args.episodes, hidden=args.hidden, layers=args.layers)
+    defaults = {"hidden": 64, "layers": 3}  # records from before the options were stored
+    rows = [r for r in load_rows(out)
+            if all(r.get(k, defaults.get(k)) == v for k, v in scale.items())]
     have = {(r["task"], r["method"], r["seed"]) for r in rows}
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     jobs = [(t, m, s) for s in seeds for t in tasks for m in methods if (t, m, s) not in have]
     if not args.report:
         rows += run_missing(one, jobs, out, args.workers,
-                            extra=(args.setting, args.budget, args.steps, args.horizon, args.episodes))
+                            extra=(args.setting, args.budget, args.steps, args.horizon, args.episodes,
+                                   args.hidden, args.layers))
     rows = [r for r in rows if r["seed"] in seeds]
     print(f"setting {args.setting}; {args.budget} rollouts per replan, horizon {args.horizon}, "
           f"replan every 5, episodes of at most {args.steps} steps"
-          + (f", {args.episodes} PETS episodes after 1 random" if args.setting == "pets" else ""))
+          + (f", {args.episodes} PETS episodes after 1 random, ensemble {args.hidden}x{args.layers}"
+             if args.setting == "pets" else ""))
     table(rows, methods, tasks, args.against)
 
 

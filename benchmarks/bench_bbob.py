@@ -1,0 +1,301 @@
+"""Black-box optimisation on the BBOB suite (issue 16 §3): lap3 against pycma with IPOP and BIPOP
+restarts, nevergrad's NGOpt, optuna's CMA-ES sampler and LaP3 with its TuRBO inner solver.
+
+    python benchmarks/bench_bbob.py --dims 10,20 --methods lap3,cma-ipop,cma-bipop,ngopt
+    python benchmarks/bench_bbob.py --dims 40 --functions 15-24 --instances 1-3
+    python benchmarks/bench_bbob.py --report --dims 10,20,40
+
+The 24 noiseless BBOB functions (Hansen et al., "Real-parameter black-box optimization
+benchmarking 2009: noiseless functions definitions"), through the ``ioh`` package: every
+instance shifts the optimum off the box centre and rotates the non-separable functions, so a
+method cannot win by moving all coordinates alike (table 4's functions have their optimum on
+the diagonal). One run per (function, dimension, instance, method), seeded by the instance,
+with a budget of ``--budget-factor`` x D evaluations in [-5, 5]^D. Regret is the best value
+minus the instance's optimum.
+
+The report gives, per dimension and function group, each method's median rank over the group's
+(function, instance) problems (rank 1 is best; ties share the mean rank), the geometric mean of
+its regret over the best pycma variant's (regrets floored at 1e-8), and the median seconds
+per run; and it draws the aggregated ECDF picture (``--png``): the fraction of (problem,
+target) pairs reached against evaluations / D, for 51 targets 10^2 .. 10^-8 above the
+optimum, as COCO draws it. Records are appended to a JSON-lines file as runs finish, so an
+interrupted run resumes.
+
+Methods: ``lap3`` (``lap3.minimize``'s default method and options), ``lap3-turbo`` (its TuRBO
+inner solver), ``cma-ipop`` / ``cma-bipop`` (pycma's ``fmin2`` with 9 restarts, start uniform
+in [-4, 4]^D, sigma0 2, box-bounded), ``ngopt`` (nevergrad's NGOpt, one ask at a time),
+``optuna-cma`` (optuna's ``CmaEsSampler`` with IPOP restarts).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import time
+import warnings
+from pathlib import Path
+from typing import Any
+
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_v] = "1"
+
+import numpy as np  # noqa: E402
+
+from _trials import load_rows, run_missing  # noqa: E402
+
+METHODS = ("lap3", "cma-ipop", "cma-bipop", "ngopt", "optuna-cma", "lap3-turbo")
+GROUPS = {  # BBOB's five function groups
+    "separable f1-5": range(1, 6),
+    "low/moderate conditioning f6-9": range(6, 10),
+    "high conditioning, unimodal f10-14": range(10, 15),
+    "multimodal, adequate structure f15-19": range(15, 20),
+    "multimodal, weak structure f20-24": range(20, 25),
+}
+UNIMODAL, MULTIMODAL = tuple(GROUPS)[:3], tuple(GROUPS)[3:]
+TARGETS = 10.0 ** np.linspace(2, -8, 51)
+"""COCO's 51 targets, as regrets."""
+CHECKPOINTS = 40
+"""Best-so-far regret stored at this many log-spaced evaluation counts per run."""
+LO, HI = -5.0, 5.0
+
+
+class BudgetReached(Exception):
+    """Raised by :class:`Counted` at the budget (stops peers that cannot be told to stop)."""
+
+
+class Counted:
+    """The objective with an evaluation count, the best-so-far regret at checkpoints, and a hard
+    budget: evaluations past it are refused (raise :class:`BudgetReached`)."""
+
+    def __init__(self, problem: Any, budget: int) -> None:
+        self.problem, self.budget = problem, budget
+        self.fopt = float(problem.optimum.y)
+        self.n, self.best = 0, math.inf
+        self.at = np.unique(np.round(np.logspace(0, math.log10(budget), CHECKPOINTS)).astype(int))
+        self.curve: list[float] = []
+
+    def batch(self, X: np.ndarray) -> np.ndarray:
+        X = np.atleast_2d(np.asarray(X, dtype=float))
+        if self.n >= self.budget:
+            raise BudgetReached
+        X = X[: self.budget - self.n]
+        vals = np.asarray(self.problem(X), dtype=float).reshape(-1)
+        for v in vals:
+            self.n += 1
+            self.best = min(self.best, float(v) - self.fopt)
+            if len(self.curve) < len(self.at) and self.n == self.at[len(self.curve)]:
+                self.curve.append(self.best)
+        return vals
+
+    def one(self, x: Any) -> float:
+        return float(self.batch(np.asarray(x, dtype=float)[None])[0])
+
+
+def run_lap3(f: Counted, dim: int, seed: int, options: dict[str, Any]) -> None:
+    import lap3
+
+    lap3.minimize(f.batch, (np.full(dim, LO), np.full(dim, HI)), f.budget, method="lap3",
+                  seed=seed, vectorized=True, **options)
+
+
+def run_cma(f: Counted, dim: int, seed: int, bipop: bool) -> None:
+    import cma
+
+    x0 = np.random.default_rng(seed).uniform(-4.0, 4.0, dim)
+    opts = {"bounds": [LO, HI], "maxfevals": f.budget, "seed": seed + 1, "verbose": -9,
+            "verb_log": 0, "verb_disp": 0}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            cma.fmin2(f.one, x0, 2.0, opts, restarts=9, bipop=bipop)
+        except BudgetReached:
+            pass
+
+
+def run_ngopt(f: Counted, dim: int, seed: int) -> None:
+    import nevergrad as ng
+
+    param = ng.p.Array(shape=(dim,), lower=LO, upper=HI)
+    param.random_state = np.random.RandomState(seed)
+    opt = ng.optimizers.NGOpt(parametrization=param, budget=f.budget, num_workers=1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # scipy's COBYLA notes on its own settings
+        for _ in range(f.budget):
+            cand = opt.ask()
+            opt.tell(cand, f.one(cand.value))
+
+
+def run_optuna(f: Counted, dim: int, seed: int) -> None:
+    import optuna
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # restart_strategy's experimental-feature warning
+        sampler = optuna.samplers.CmaEsSampler(seed=seed, restart_strategy="ipop")
+        study = optuna.create_study(sampler=sampler)
+        dists = {f"x{i}": optuna.distributions.FloatDistribution(LO, HI) for i in range(dim)}
+        for _ in range(f.budget):
+            trial = study.ask(dists)
+            study.tell(trial, f.one([trial.params[f"x{i}"] for i in range(dim)]))
+
+
+def one(fid: int, dim: int, instance: int, method: str, budget_factor: int) -> dict[str, Any]:
+    """One run as a JSON-lines record."""
+    import ioh
+
+    problem = ioh.get_problem(fid, instance=instance, dimension=dim,
+                              problem_class=ioh.ProblemClass.BBOB)
+    f = Counted(problem, budget_factor * dim)
+    seed = instance
+    t0 = time.perf_counter()
+    try:
+        if method == "lap3":
+            run_lap3(f, dim, seed, {})
+        elif method == "lap3-turbo":
+            run_lap3(f, dim, seed, {"sampler": "turbo"})
+        elif method in ("cma-ipop", "cma-bipop"):
+            run_cma(f, dim, seed, bipop=method == "cma-bipop")
+        elif method == "ngopt":
+            run_ngopt(f, dim, seed)
+        elif method == "optuna-cma":
+            run_optuna(f, dim, seed)
+        else:
+            raise ValueError(f"unknown method {method!r}")
+    except BudgetReached:
+        pass
+    wall = time.perf_counter() - t0
+    curve = f.curve + [f.best] * (len(f.at) - len(f.curve))  # a run that stopped early
+    return {"fid": fid, "dim": dim, "instance": instance, "method": method,
+            "budget": f.budget, "evals": f.n, "regret": f.best, "at": f.at.tolist(),
+            "curve": curve, "wall": wall}
+
+
+def _ranks(values: np.ndarray) -> np.ndarray:
+    """Ranks (1 = smallest) of each column's entries per row, ties sharing the mean rank."""
+    from scipy.stats import rankdata
+
+    return np.asarray(rankdata(values, axis=1), dtype=float)
+
+
+def table(rows: list[dict[str, Any]], methods: list[str], dims: list[int]) -> None:
+    """Median rank, regret ratio to pycma and seconds per run, per dimension and group."""
+    by = {(r["fid"], r["dim"], r["instance"], r["method"]): r for r in rows}
+    cma_methods = [m for m in ("cma-ipop", "cma-bipop") if m in methods]
+    for dim in dims:
+        print(f"\nD = {dim} (budget {rows[0]['budget'] // rows[0]['dim'] if rows else '?'} x D)")
+        head = f"{'group':40s}" + "".join(f"{m:>13s}" for m in methods)
+        print("median rank over the group's problems (1 is best); problems")
+        print(head + f"{'problems':>9s}")
+        for name, fids in GROUPS.items():
+            probs = sorted({(f, i) for (f, d, i, _) in by if d == dim and f in fids
+                            and all((f, d, i, m) in by for m in methods)})
+            if not probs:
+                continue
+            R = np.array([[by[(f, dim, i, m)]["regret"] for m in methods] for f, i in probs])
+            med = np.median(_ranks(np.maximum(R, 1e-8)), axis=0)
+            print(f"{name:40s}" + "".join(f"{v:13.1f}" for v in med) + f"{len(probs):9d}")
+        if cma_methods:
+            print(f"geometric mean of regret / best of {' and '.join(cma_methods)} (floored at 1e-8)")
+            print(head)
+            for name, fids in GROUPS.items():
+                cells = []
+                for m in methods:
+                    ratios = []
+                    for (f, d, i, mm), r in by.items():
+                        if d != dim or mm != m or f not in fids:
+                            continue
+                        ref = [by[(f, d, i, c)]["regret"] for c in cma_methods if (f, d, i, c) in by]
+                        if ref:
+                            ratios.append(math.log(max(r["regret"], 1e-8) / max(min(ref), 1e-8)))
+                    cells.append(f"{math.exp(np.mean(ratios)):13.3g}" if ratios else f"{'—':>13s}")
+                print(f"{name:40s}" + "".join(cells))
+        walls = [np.median([r["wall"] for (f, d, i, m), r in by.items() if d == dim and m == mm] or [np.nan])
+                 for mm in methods]
+        print(f"{'median seconds per run':40s}" + "".join(f"{w:13.2f}" for w in walls))
+
+
+def ecdf(rows: list[dict[str, Any]], methods: list[str], dims: list[int], png: Path) -> None:
+    """The aggregated ECDF picture: per dimension, the fraction of (problem, target) pairs
+    reached by each method against evaluations / D."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(dims), figsize=(5 * len(dims), 4), squeeze=False)
+    for ax, dim in zip(axes[0], dims, strict=True):
+        for m in methods:
+            runs = [r for r in rows if r["dim"] == dim and r["method"] == m]
+            if not runs:
+                continue
+            at = np.asarray(runs[0]["at"], dtype=float) / dim
+            C = np.array([r["curve"] for r in runs])  # (runs, checkpoints)
+            hit = (C[:, :, None] <= TARGETS[None, None, :]).mean(axis=(0, 2))
+            ax.step(at, hit, where="post", label=f"{m} ({len(runs)})")
+        ax.set_xscale("log")
+        ax.set_ylim(0, 1)
+        ax.set_xlabel("evaluations / D")
+        ax.set_ylabel("fraction of (problem, target) pairs")
+        ax.set_title(f"BBOB f1-f24, D = {dim}")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, loc="upper left")
+    fig.tight_layout()
+    png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(png, dpi=110)
+    print(f"\nECDF picture: {png}")
+
+
+def _int_list(text: str) -> list[int]:
+    out: list[int] = []
+    for part in text.split(","):
+        a, _, b = part.partition("-")
+        out += list(range(int(a), int(b) + 1)) if b else [int(a)]
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--functions", default="1-24", help="BBOB function ids, e.g. 1-24 or 15,20")
+    ap.add_argument("--dims", default="10,20,40")
+    ap.add_argument("--instances", default="1-5")
+    ap.add_argument("--methods", default=",".join(METHODS[:5]))
+    ap.add_argument("--budget-factor", type=int, default=100, help="evaluations per dimension")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", default="benchmarks/results/bbob.jsonl")
+    ap.add_argument("--png", default="benchmarks/results/bbob_ecdf.png")
+    ap.add_argument("--report", action="store_true", help="report the stored runs only")
+    args = ap.parse_args()
+    try:
+        fids, dims, insts = (_int_list(args.functions), _int_list(args.dims),
+                             _int_list(args.instances))
+    except ValueError:
+        raise SystemExit("--functions, --dims, --instances: expected numbers and ranges such "
+                         "as 1-24 or 10,20") from None
+    if any(not 1 <= f <= 24 for f in fids):
+        raise SystemExit("--functions: BBOB has functions 1 to 24")
+    if any(d < 2 for d in dims) or any(i < 1 for i in insts):
+        raise SystemExit("--dims: at least 2; --instances: from 1")
+    methods = args.methods.split(",")
+    bad = [m for m in methods if m not in METHODS]
+    if bad:
+        raise SystemExit(f"--methods: unknown {', '.join(bad)}; choose from {', '.join(METHODS)}")
+    out = Path(args.out)
+    rows = [r for r in load_rows(out) if r["budget"] == args.budget_factor * r["dim"]]
+    have = {(r["fid"], r["dim"], r["instance"], r["method"]) for r in rows}
+    jobs = [(f, d, i, m) for d in dims for f in fids for i in insts for m in methods
+            if (f, d, i, m) not in have]
+    jobs.sort(key=lambda j: (j[3] == "lap3-turbo", j[1]))  # cheap first, TuRBO last
+    if not args.report:
+        rows += run_missing(one, jobs, out, args.workers, extra=(args.budget_factor,))
+    rows = [r for r in rows if r["fid"] in fids and r["dim"] in dims and r["instance"] in insts
+            and r["method"] in methods]
+    print(f"BBOB f{min(fids)}-f{max(fids)}, instances {min(insts)}-{max(insts)}, budget "
+          f"{args.budget_factor} x D; regret = best - optimum")
+    table(rows, methods, dims)
+    if rows:
+        ecdf(rows, methods, dims, Path(args.png))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,76 @@
+"""The BBOB benchmark's bookkeeping (benchmarks/bench_bbob.py): the evaluation budget is exact
+for every method, the stored curve is the best-so-far regret, and the report ranks correctly."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+import bench_bbob  # noqa: E402
+
+
+class _Opt:
+    y = 3.0
+
+
+class FakeProblem:
+    """A sphere plus 3 that logs every point it is asked."""
+
+    optimum = _Opt()
+
+    def __init__(self) -> None:
+        self.seen: list[np.ndarray] = []
+
+    def __call__(self, X: np.ndarray) -> list[float]:
+        X = np.atleast_2d(X)
+        self.seen += list(X)
+        return [float(v) for v in (X**2).sum(1) + 3.0]
+
+
+def test_counted_caps_the_budget_and_keeps_the_best_so_far() -> None:
+    p = FakeProblem()
+    f = bench_bbob.Counted(p, budget=50)
+    rng = np.random.default_rng(0)
+    vals = list(f.batch(rng.normal(size=(30, 3))))
+    vals += list(f.batch(rng.normal(size=(30, 3))))  # only 20 of these are evaluated
+    assert f.n == 50 and len(p.seen) == 50 and len(vals) == 50
+    with pytest.raises(bench_bbob.BudgetReached):
+        f.one(np.zeros(3))
+    regrets = np.minimum.accumulate(np.array(vals) - 3.0)  # brute force
+    assert f.best == pytest.approx(regrets[-1])
+    assert len(f.curve) == len(f.at) and f.at[-1] == 50
+    np.testing.assert_allclose(f.curve, regrets[f.at - 1])
+
+
+@pytest.mark.parametrize("method", ["lap3", "cma-ipop", "cma-bipop", "ngopt", "optuna-cma"])
+def test_every_method_spends_exactly_the_budget(method: str) -> None:
+    pytest.importorskip("ioh")
+    pytest.importorskip("optuna")
+    r = bench_bbob.one(15, 3, 1, method, 20)  # Rastrigin, D = 3, 60 evaluations
+    assert r["budget"] == 60 and r["evals"] == 60
+    assert r["regret"] >= 0 and r["curve"][-1] == r["regret"]
+    assert np.all(np.diff(r["curve"]) <= 0)
+
+
+def _row(fid: int, inst: int, method: str, regret: float) -> dict[str, Any]:
+    return {"fid": fid, "dim": 10, "instance": inst, "method": method, "budget": 1000,
+            "regret": regret, "wall": 1.0, "at": [1, 1000], "curve": [regret, regret]}
+
+
+def test_report_ranks_and_ratios(capsys: pytest.CaptureFixture[str]) -> None:
+    rows = []
+    for fid in (15, 16):
+        for inst in (1, 2, 3):
+            rows += [_row(fid, inst, "a", 1.0), _row(fid, inst, "cma-ipop", 4.0),
+                     _row(fid, inst, "b", 16.0)]
+    bench_bbob.table(rows, ["a", "cma-ipop", "b"], [10])
+    text = capsys.readouterr().out
+    rank_line, ratio_line = [x for x in text.splitlines() if x.startswith("multimodal, adequate")]
+    assert [float(v) for v in rank_line.split()[-4:-1]] == [1.0, 2.0, 3.0]  # then 6 problems
+    assert rank_line.split()[-1] == "6"
+    assert [float(v) for v in ratio_line.split()[-3:]] == pytest.approx([0.25, 1.0, 4.0])
