@@ -12,6 +12,7 @@ from lap3.envs.nav.layouts import (
     AGENT_RADIUS,
     FOUR_ROOMS_FREE,
     MAZE_GAP,
+    MAZE_PITCH,
     MAZE_ROOM,
     TASKS,
     NavLayout,
@@ -70,22 +71,27 @@ def test_task_constants() -> None:
     assert (f.step_size, f.horizon, f.goal_size, f.early_end) == (0.2, 250, 0.8, True)
     assert (s.step_size, s.horizon, s.goal_size, s.early_end) == (0.05, 200, 0.1, False)
     assert m.success_radius == pytest.approx(0.8 * math.sqrt(2) / 2 + 0.4 + 0.33)
+    # MiniWorld's Maze: rows x cols x 24 steps; the larger mazes share MazeS3's rooms and steps.
+    for task, n in (("MazeS4", 4), ("MazeS5", 5)):
+        lay = make_layout(task, 0)
+        assert (lay.task, lay.step_size, lay.horizon, lay.goal_size) == (task, 0.3, 24 * n * n, 0.8)
 
 
+@pytest.mark.parametrize("task, n", [("MazeS3", 3), ("MazeS4", 4), ("MazeS5", 5)])
 @pytest.mark.parametrize("seed", SEEDS)
-def test_maze_connected_tree_goal_in_last_room(seed: int) -> None:
-    lay = make_layout("MazeS3", seed)
-    order, carved = carve_maze(np.random.default_rng(seed))
-    assert len(order) == 9 and len(carved) == 8 and order[0] == (0, 0)
+def test_maze_connected_tree_goal_in_last_room(task: str, n: int, seed: int) -> None:
+    lay = make_layout(task, seed)
+    order, carved = carve_maze(np.random.default_rng(seed), n)
+    assert len(order) == n * n and len(carved) == n * n - 1 and order[0] == (0, 0)
     # Connectivity read off the geometry: the middle of each gap is open iff it was carved.
-    adj: dict[tuple[int, int], list[tuple[int, int]]] = {(i, j): [] for i in range(3) for j in range(3)}
+    adj: dict[tuple[int, int], list[tuple[int, int]]] = {(i, j): [] for i in range(n) for j in range(n)}
     n_open = 0
-    for i in range(3):
-        for j in range(3):
+    for i in range(n):
+        for j in range(n):
             x0, z0, x1, z1 = maze_room_box((i, j))
             for nb, mid in (((i + 1, j), (x1 + MAZE_GAP / 2, z0 + 1.5)),
                             ((i, j + 1), (x0 + 1.5, z1 + MAZE_GAP / 2))):
-                if nb[0] > 2 or nb[1] > 2:
+                if nb[0] > n - 1 or nb[1] > n - 1:
                     continue
                 is_open = not _in_wall(lay, mid)
                 assert is_open == (frozenset(((i, j), nb)) in carved)
@@ -93,20 +99,24 @@ def test_maze_connected_tree_goal_in_last_room(seed: int) -> None:
                     n_open += 1
                     adj[(i, j)].append(nb)
                     adj[nb].append((i, j))
-    assert n_open == 8
+    assert n_open == n * n - 1
     seen, queue = {(0, 0)}, deque([(0, 0)])
     while queue:
         for nb in adj[queue.popleft()]:
             if nb not in seen:
                 seen.add(nb)
                 queue.append(nb)
-    assert len(seen) == 9
+    assert len(seen) == n * n
     x0, z0, x1, z1 = maze_room_box(order[-1])
     g, r = lay.goals[0], lay.object_radius
     assert x0 + r <= g[0] <= x1 - r and z0 + r <= g[1] <= z1 - r
     assert np.all((lay.start >= 0.4) & (lay.start <= 2.6))
-    # Junction pieces always remain.
-    assert _in_wall(lay, (MAZE_ROOM + MAZE_GAP / 2, MAZE_ROOM + MAZE_GAP / 2))
+    # Junction pieces always remain, and the outer walls close the n x n floor.
+    for gi in range(n - 1):
+        assert _in_wall(lay, (gi * MAZE_PITCH + MAZE_ROOM + MAZE_GAP / 2, MAZE_ROOM + MAZE_GAP / 2))
+    side = n * MAZE_PITCH - MAZE_GAP
+    np.testing.assert_array_equal(lay.floor, [0.0, 0.0, side, side])
+    assert _in_wall(lay, (side + 0.1, 1.5)) and _in_wall(lay, (1.5, side + 0.1))
 
 
 @pytest.mark.parametrize("seed", SEEDS)
@@ -351,9 +361,11 @@ def test_gym_make_registered() -> None:
     gymnasium = pytest.importorskip("gymnasium")
     import lap3.envs.nav.gym_env  # noqa: F401
 
-    for task in TASKS:
+    for task in (*TASKS, "MazeS4", "MazeS5"):
         env = gymnasium.make(f"lap3/{task}-v0")
-        obs, _ = env.reset(seed=0)
+        obs, _ = env.reset(seed=3)
+        np.testing.assert_array_equal(obs[:2], make_layout(task, 3).start)
+        assert env.spec is not None and env.unwrapped.sim.layout.horizon == make_layout(task, 3).horizon
         obs, r, term, trunc, _ = env.step(env.action_space.sample())
         assert obs.shape == (4,) and isinstance(r, float)
         env.close()

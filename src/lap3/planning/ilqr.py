@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from lap3.tasks.nav import NAV_TASKS
+from lap3.tasks.nav import ALL_NAV_TASKS
 from lap3.tasks.nav_policy import nav_transition
 
 FloatArray = NDArray[np.float64]
@@ -458,8 +458,8 @@ def ilqr_plan(task: str, seed: int, *, init: str = "zeros", init_sigma: float = 
     Raises:
         ValueError: For an unknown task or init, or a bad init_sigma.
     """
-    if task not in NAV_TASKS:
-        raise ValueError(f"task: unknown navigation task {task!r}; choose from {', '.join(NAV_TASKS)}")
+    if task not in ALL_NAV_TASKS:
+        raise ValueError(f"task: unknown navigation task {task!r}; choose from {', '.join(ALL_NAV_TASKS)}")
     if init not in ("zeros", "prior"):
         raise ValueError(f"init: expected 'zeros' or 'prior', got {init!r}")
     if not (isinstance(init_sigma, int | float) and np.isfinite(init_sigma) and init_sigma > 0):

@@ -34,6 +34,10 @@ from lap3.space import FloatArray, as_sequences
 from lap3.tasks.base import GaussianPlan
 
 NAV_TASKS = ("MazeS3", "FourRooms", "SelectObj")
+"""The paper's navigation tasks (the columns of its tables)."""
+LARGER_NAV_TASKS = ("MazeS4", "MazeS5")
+"""MiniWorld's Maze with 4 x 4 and 5 x 5 rooms, rows x cols x 24 steps (issue 16)."""
+ALL_NAV_TASKS = NAV_TASKS + LARGER_NAV_TASKS
 SIGMA_INIT = 8.0
 """Prior standard deviation of every action coordinate (authors: sigma_init 8 on MiniWorld)."""
 FRAME_EVERY = 20
@@ -47,8 +51,8 @@ agent's and the goal's centres."""
 
 
 def _check_task(task: str) -> str:
-    if task not in NAV_TASKS:
-        raise ValueError(f"task: unknown navigation task {task!r}; choose from {', '.join(NAV_TASKS)}")
+    if task not in ALL_NAV_TASKS:
+        raise ValueError(f"task: unknown navigation task {task!r}; choose from {', '.join(ALL_NAV_TASKS)}")
     return task
 
 
@@ -180,5 +184,5 @@ def nav_task_names() -> list[str]:
     """The navigation tasks, when the simulator is importable (else ImportError)."""
     import lap3.envs.nav.sim  # noqa: F401
 
-    return list(NAV_TASKS)
+    return list(ALL_NAV_TASKS)
 

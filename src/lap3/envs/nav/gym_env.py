@@ -18,7 +18,7 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from lap3.envs.nav.layouts import TASKS, FloatArray, NavLayout, make_layout
+from lap3.envs.nav.layouts import ALL_TASKS, FloatArray, NavLayout, make_layout
 from lap3.envs.nav.sim import NavSim, NavState
 
 _SEED_RANGE = 2**31 - 1
@@ -39,8 +39,8 @@ class NavEnv(gymnasium.Env[FloatArray, FloatArray]):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
     def __init__(self, task: str = "MazeS3", render_mode: str | None = None, seed: int = 0) -> None:
-        if task not in TASKS:
-            raise ValueError(f"unknown navigation task {task!r}; expected one of {TASKS}")
+        if task not in ALL_TASKS:
+            raise ValueError(f"unknown navigation task {task!r}; expected one of {ALL_TASKS}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.task = task
@@ -102,7 +102,7 @@ class NavEnv(gymnasium.Env[FloatArray, FloatArray]):
 
 def register_envs() -> None:
     """Register "lap3/<task>-v0" for each navigation task (idempotent)."""
-    for task in TASKS:
+    for task in ALL_TASKS:
         env_id = f"lap3/{task}-v0"
         if env_id not in gymnasium.registry:
             gymnasium.register(id=env_id, entry_point="lap3.envs.nav.gym_env:NavEnv", kwargs={"task": task})

@@ -21,9 +21,17 @@ BoolArray = NDArray[np.bool_]
 
 AGENT_RADIUS = 0.4
 TASKS = ("MazeS3", "FourRooms", "SelectObj")
+"""The paper's three tasks (its tables' columns)."""
+LARGER_MAZES = ("MazeS4", "MazeS5")
+"""MiniWorld's Maze with 4 x 4 and 5 x 5 rooms: harder than the paper's tasks (issue 16)."""
+ALL_TASKS = TASKS + LARGER_MAZES
+MAZE_SIZES = {"MazeS3": 3, "MazeS4": 4, "MazeS5": 5}
+"""Rooms per side of each maze task."""
+MAZE_STEPS_PER_ROOM = 24
+"""MiniWorld's Maze: an episode lasts rows x cols x 24 steps (MazeS3: 216)."""
 WALL_THICKNESS = 0.25  # outer boundary walls lie just outside the floor
 
-# MazeS3 geometry (appendix H.1): 3x3 rooms of 3x3 units, 0.25 gaps.
+# MazeS3 geometry (appendix H.1): 3x3 rooms of 3x3 units, 0.25 gaps (MazeS4, MazeS5: 4x4, 5x5).
 MAZE_ROOMS = 3
 MAZE_ROOM = 3.0
 MAZE_GAP = 0.25
@@ -35,7 +43,7 @@ class NavLayout:
     """One episode's geometry.
 
     Attributes:
-        task: Task name ("MazeS3", "FourRooms", "SelectObj").
+        task: Task name (one of :data:`ALL_TASKS`).
         seed: Environment seed the layout was generated from.
         walls: Axis-aligned obstacle rectangles, shape (K, 4): x_min, z_min, x_max, z_max
             (outer walls included, so the agent can never leave the floor).
@@ -130,14 +138,17 @@ def _outer_walls(x0: float, z0: float, x1: float, z1: float) -> list[list[float]
             [x0, z0 - w, x1, z0], [x0, z1, x1, z1 + w]]
 
 
-def carve_maze(rng: np.random.Generator) -> tuple[list[tuple[int, int]], set[frozenset[tuple[int, int]]]]:
-    """Recursive-backtracker maze over the 3x3 rooms, from the top-left room (0, 0) (appendix H.1).
+def carve_maze(rng: np.random.Generator, rooms: int = MAZE_ROOMS
+               ) -> tuple[list[tuple[int, int]], set[frozenset[tuple[int, int]]]]:
+    """Recursive-backtracker maze over rooms x rooms rooms, from the top-left room (0, 0)
+    (appendix H.1; the paper's MazeS3 has 3 x 3).
 
     Rooms are (i, j) = (column along x, row along z). Neighbours are tried in a random order
     (MiniWorld's ``visit``), consuming one ``rng.permutation(4)`` per visited room.
 
     Args:
         rng: Generator consumed by the maze.
+        rooms: Rooms per side.
 
     Returns:
         The rooms in first-visit order (the goal goes in the last one) and the carved connections.
@@ -151,7 +162,7 @@ def carve_maze(rng: np.random.Generator) -> tuple[list[tuple[int, int]], set[fro
         for k in rng.permutation(4):
             di, dj = moves[int(k)]
             nxt = (room[0] + di, room[1] + dj)
-            if not (0 <= nxt[0] < MAZE_ROOMS and 0 <= nxt[1] < MAZE_ROOMS) or nxt in order:
+            if not (0 <= nxt[0] < rooms and 0 <= nxt[1] < rooms) or nxt in order:
                 continue
             carved.add(frozenset((room, nxt)))
             visit(nxt)
@@ -161,25 +172,26 @@ def carve_maze(rng: np.random.Generator) -> tuple[list[tuple[int, int]], set[fro
 
 
 def maze_room_box(room: tuple[int, int]) -> tuple[float, float, float, float]:
-    """Extent x_min, z_min, x_max, z_max of MazeS3 room (i, j): [i*3.25, i*3.25+3] per axis."""
+    """Extent x_min, z_min, x_max, z_max of maze room (i, j): [i*3.25, i*3.25+3] per axis."""
     x0, z0 = room[0] * MAZE_PITCH, room[1] * MAZE_PITCH
     return x0, z0, x0 + MAZE_ROOM, z0 + MAZE_ROOM
 
 
-def _maze(seed: int, rng: np.random.Generator) -> NavLayout:
-    order, carved = carve_maze(rng)
-    size = MAZE_ROOMS * MAZE_PITCH - MAZE_GAP  # 9.5
+def _maze(seed: int, rng: np.random.Generator, rooms: int = MAZE_ROOMS) -> NavLayout:
+    """A maze of rooms x rooms rooms; MiniWorld's Maze gives it rows x cols x 24 steps."""
+    order, carved = carve_maze(rng, rooms)
+    size = rooms * MAZE_PITCH - MAZE_GAP  # 9.5 for MazeS3
     walls = _outer_walls(0.0, 0.0, size, size)
-    for gi in range(MAZE_ROOMS - 1):  # junction pieces between four rooms always remain
-        for gj in range(MAZE_ROOMS - 1):
+    for gi in range(rooms - 1):  # junction pieces between four rooms always remain
+        for gj in range(rooms - 1):
             gx, gz = gi * MAZE_PITCH + MAZE_ROOM, gj * MAZE_PITCH + MAZE_ROOM
             walls.append([gx, gz, gx + MAZE_GAP, gz + MAZE_GAP])
-    for i in range(MAZE_ROOMS):
-        for j in range(MAZE_ROOMS):
+    for i in range(rooms):
+        for j in range(rooms):
             x0, z0, x1, z1 = maze_room_box((i, j))
-            if i + 1 < MAZE_ROOMS and frozenset(((i, j), (i + 1, j))) not in carved:
+            if i + 1 < rooms and frozenset(((i, j), (i + 1, j))) not in carved:
                 walls.append([x1, z0, x1 + MAZE_GAP, z1])
-            if j + 1 < MAZE_ROOMS and frozenset(((i, j), (i, j + 1))) not in carved:
+            if j + 1 < rooms and frozenset(((i, j), (i, j + 1))) not in carved:
                 walls.append([x0, z1, x1, z1 + MAZE_GAP])
     start = rng.uniform(AGENT_RADIUS, MAZE_ROOM - AGENT_RADIUS, size=2)
     goal_size = 0.8
@@ -187,8 +199,9 @@ def _maze(seed: int, rng: np.random.Generator) -> NavLayout:
     x0, z0, _, _ = maze_room_box(order[-1])
     # The box's collision disc fits inside the last-visited room.
     goal = np.array([x0, z0]) + rng.uniform(r_obj, MAZE_ROOM - r_obj, size=2)
-    return NavLayout("MazeS3", seed, np.array(walls, dtype=np.float64),
-                     np.array([0.0, 0.0, size, size]), start, goal[None, :], goal_size, 0.3, 216, True)
+    return NavLayout(f"MazeS{rooms}", seed, np.array(walls, dtype=np.float64),
+                     np.array([0.0, 0.0, size, size]), start, goal[None, :], goal_size, 0.3,
+                     rooms * rooms * MAZE_STEPS_PER_ROOM, True)
 
 
 # FourRooms free floor: four 6x6 corner rooms and four 2x2 corridors along the outer edge, each as
@@ -258,7 +271,8 @@ def make_layout(task: str, seed: int) -> NavLayout:
     Deterministic: all randomness comes from ``numpy.random.default_rng(seed)``.
 
     Args:
-        task: One of "MazeS3", "FourRooms", "SelectObj".
+        task: One of "MazeS3", "FourRooms", "SelectObj" (the paper's), or the larger mazes
+            "MazeS4", "MazeS5".
         seed: Non-negative integer environment seed (trial i uses seed i).
 
     Returns:
@@ -272,11 +286,12 @@ def make_layout(task: str, seed: int) -> NavLayout:
         raise TypeError(f"seed must be an int, got {type(seed).__name__}")
     if seed < 0:
         raise ValueError(f"seed must be non-negative, got {seed}")
-    builders = {"MazeS3": _maze, "FourRooms": _four_rooms, "SelectObj": _select_obj}
-    if task not in builders:
-        raise ValueError(f"unknown navigation task {task!r}; expected one of {TASKS}")
+    builders = {"FourRooms": _four_rooms, "SelectObj": _select_obj}
+    if task not in ALL_TASKS:
+        raise ValueError(f"unknown navigation task {task!r}; expected one of {ALL_TASKS}")
     seed = int(seed)
-    layout = builders[task](seed, np.random.default_rng(seed))
+    rng = np.random.default_rng(seed)
+    layout = _maze(seed, rng, MAZE_SIZES[task]) if task in MAZE_SIZES else builders[task](seed, rng)
     for arr in (layout.walls, layout.floor, layout.start, layout.goals):
         arr.setflags(write=False)
     return layout
