@@ -379,3 +379,13 @@ def test_gym_render() -> None:
     env.reset(seed=0)
     frame = env.render()
     assert frame is not None and frame.shape == (60, 80, 3) and frame.dtype == np.uint8
+
+
+def test_task_lists_agree() -> None:
+    """The task family's names (kept free of the simulator's imports) match the layouts'."""
+    from lap3.envs.nav import layouts
+    from lap3.tasks import nav
+
+    assert nav.NAV_TASKS == layouts.TASKS and nav.ALL_NAV_TASKS == layouts.ALL_TASKS
+    assert set(nav.nav_task_names()) == set(layouts.ALL_TASKS) == set(layouts.MAZE_SIZES) | {
+        "FourRooms", "SelectObj"}
