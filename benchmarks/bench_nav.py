@@ -168,7 +168,7 @@ def table(rows: list[dict[str, Any]], methods: list[str], tasks: list[str], budg
             s = 100 * np.array([r["success"] for r in rs])
             se = s.std(ddof=1) / np.sqrt(len(s)) if len(s) > 1 else 0.0
             ret = np.mean([r["return"] for r in rs])
-            paper = PAPER.get(m, (None,) * 3)[TASKS.index(t)]
+            paper = PAPER.get(m, (None,) * 3)[TASKS.index(t)] if t in TASKS else None  # MazeS4/S5
             ptxt = f" [{paper}]" if paper is not None else ""
             cells.append(f"{s.mean():5.1f} ± {se:4.1f} ({ret:6.2f}) n={len(s)}{ptxt}".rjust(30))
         print(f"{m:22s}" + "".join(cells) + f"{np.median(walls) if walls else float('nan'):16.2f}")
@@ -254,7 +254,8 @@ def speed() -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--seeds", type=int, default=64)
-    ap.add_argument("--tasks", default=",".join(TASKS))
+    ap.add_argument("--tasks", default=",".join(TASKS),
+                    help="navigation tasks (also MazeS4, MazeS5, which the paper does not have)")
     ap.add_argument("--methods", default=",".join(METHODS))
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", default="benchmarks/results/nav_authors.jsonl",
