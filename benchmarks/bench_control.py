@@ -41,9 +41,10 @@ METHODS = ("random", "cem", "icem", "lap3")
 PAPER_ROW = {"random": "RS", "cem": "CEM", "lap3": "LaP3"}
 """Our label -> the paper's table 3 row (PETS(RS), PETS(CEM), LaP3)."""
 PETS_SCALE: dict[str, Any] = {"hidden": 64, "layers": 3, "particles": 10, "epochs": 30}
-"""(``--hidden`` and ``--layers`` override the width and depth.)"""
-"""The ensemble at 2-CPU scale (PETS: 200 wide, 4 layers, 20 particles); fits in minibatches of
-32, the task's default (before 2026-12-23 23:40: 256, records in control_pets_fitbatch256.jsonl)."""
+"""The ensemble at 2-CPU scale (PETS: 200 wide, 4 layers, 20 particles; ``--hidden`` and
+``--layers`` override the width and depth, and records from before they were stored ran with
+these); fits in minibatches of 32, the task's default (before 2026-12-23 23:40: 256, records in
+control_pets_fitbatch256.jsonl)."""
 
 
 def method_options(label: str) -> tuple[str, dict[str, Any], dict[str, Any]]:
@@ -71,7 +72,8 @@ def method_options(label: str) -> tuple[str, dict[str, Any], dict[str, Any]]:
 
 
 def one(task: str, label: str, seed: int, setting: str, budget: int, steps: int, horizon: int,
-        episodes: int, hidden: int = 64, layers: int = 3) -> dict[str, Any]:
+        episodes: int, hidden: int = PETS_SCALE["hidden"],
+        layers: int = PETS_SCALE["layers"]) -> dict[str, Any]:
     """One trial as a JSON-lines record."""
     import warnings
 
@@ -172,9 +174,8 @@ def main() -> None:
              "horizon": args.horizon}
     if args.setting == "pets":
         scale.update(episodes=args.episodes, hidden=args.hidden, layers=args.layers)
-    defaults = {"hidden": 64, "layers": 3}  # records from before the options were stored
-    rows = [r for r in load_rows(out)
-            if all(r.get(k, defaults.get(k)) == v for k, v in scale.items())]
+    rows = [r for r in load_rows(out)  # records without hidden/layers ran with PETS_SCALE's
+            if all(r.get(k, PETS_SCALE.get(k)) == v for k, v in scale.items())]
     have = {(r["task"], r["method"], r["seed"]) for r in rows}
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     jobs = [(t, m, s) for s in seeds for t in tasks for m in methods if (t, m, s) not in have]

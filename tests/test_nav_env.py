@@ -389,3 +389,19 @@ def test_task_lists_agree() -> None:
     assert nav.NAV_TASKS == layouts.TASKS and nav.ALL_NAV_TASKS == layouts.ALL_TASKS
     assert set(nav.nav_task_names()) == set(layouts.ALL_TASKS) == set(layouts.MAZE_SIZES) | {
         "FourRooms", "SelectObj"}
+
+
+def test_larger_mazes_are_planning_tasks() -> None:
+    """make_task builds MazeS4 and MazeS5 like MazeS3: the whole episode is one plan, and its
+    returns are the simulator's."""
+    from lap3.tasks import make_task
+
+    for task, n in (("MazeS4", 4), ("MazeS5", 5)):
+        obj = make_task(task, seed=2, latent="none")
+        assert obj.horizon == 24 * n * n
+        plans = np.random.default_rng(0).normal(size=(3, obj.horizon, 2))
+        out = obj.evaluate(obj.initial_state(), plans)
+        got = np.asarray(out[0] if isinstance(out, tuple) else out)
+        want = [obj.outcome(p)["return"] for p in plans]
+        np.testing.assert_allclose(got, want)
+        assert obj.layout.task == task and obj.layout.horizon == NavSim.from_task(task, 2).layout.horizon

@@ -30,14 +30,14 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from lap3.envs.nav import layouts  # plain NumPy geometry: no simulator, renderer or CNN
 from lap3.space import FloatArray, as_sequences
 from lap3.tasks.base import GaussianPlan
 
-NAV_TASKS = ("MazeS3", "FourRooms", "SelectObj")
+NAV_TASKS = layouts.TASKS
 """The paper's navigation tasks (the columns of its tables)."""
-LARGER_NAV_TASKS = ("MazeS4", "MazeS5")
-"""MiniWorld's Maze with 4 x 4 and 5 x 5 rooms, rows x cols x 24 steps (issue 16)."""
-ALL_NAV_TASKS = NAV_TASKS + LARGER_NAV_TASKS
+ALL_NAV_TASKS = layouts.ALL_TASKS
+"""With MiniWorld's larger mazes MazeS4 and MazeS5 (issue 16; docs/tasks.md §2)."""
 SIGMA_INIT = 8.0
 """Prior standard deviation of every action coordinate (authors: sigma_init 8 on MiniWorld)."""
 FRAME_EVERY = 20

@@ -11,7 +11,9 @@ side ``a`` collides as a disc of radius ``a * sqrt(2) / 2`` (:attr:`NavLayout.ob
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 from numpy.typing import NDArray
@@ -22,11 +24,10 @@ BoolArray = NDArray[np.bool_]
 AGENT_RADIUS = 0.4
 TASKS = ("MazeS3", "FourRooms", "SelectObj")
 """The paper's three tasks (its tables' columns)."""
-LARGER_MAZES = ("MazeS4", "MazeS5")
-"""MiniWorld's Maze with 4 x 4 and 5 x 5 rooms: harder than the paper's tasks (issue 16)."""
-ALL_TASKS = TASKS + LARGER_MAZES
 MAZE_SIZES = {"MazeS3": 3, "MazeS4": 4, "MazeS5": 5}
-"""Rooms per side of each maze task."""
+"""Rooms per side of each maze task; MazeS4 and MazeS5 are MiniWorld's larger mazes, harder than
+the paper's tasks (issue 16)."""
+ALL_TASKS = TASKS + tuple(t for t in MAZE_SIZES if t not in TASKS)
 MAZE_STEPS_PER_ROOM = 24
 """MiniWorld's Maze: an episode lasts rows x cols x 24 steps (MazeS3: 216)."""
 WALL_THICKNESS = 0.25  # outer boundary walls lie just outside the floor
@@ -286,12 +287,13 @@ def make_layout(task: str, seed: int) -> NavLayout:
         raise TypeError(f"seed must be an int, got {type(seed).__name__}")
     if seed < 0:
         raise ValueError(f"seed must be non-negative, got {seed}")
-    builders = {"FourRooms": _four_rooms, "SelectObj": _select_obj}
-    if task not in ALL_TASKS:
+    builders: dict[str, Callable[[int, np.random.Generator], NavLayout]] = {
+        "FourRooms": _four_rooms, "SelectObj": _select_obj,
+        **{name: partial(_maze, rooms=n) for name, n in MAZE_SIZES.items()}}
+    if task not in builders:
         raise ValueError(f"unknown navigation task {task!r}; expected one of {ALL_TASKS}")
     seed = int(seed)
-    rng = np.random.default_rng(seed)
-    layout = _maze(seed, rng, MAZE_SIZES[task]) if task in MAZE_SIZES else builders[task](seed, rng)
+    layout = builders[task](seed, np.random.default_rng(seed))
     for arr in (layout.walls, layout.floor, layout.start, layout.goals):
         arr.setflags(write=False)
     return layout
