@@ -35,9 +35,10 @@ METHODS = ("lap3", "cem", "cmaes", "random")
 per ask; ``-code0``: none of the authors' code-level choices, lap3's earlier paper preset).
 LaP3 suffixes: ``-mean``, ``-nolatent``, ``-phih`` (tables 13, 17, 19), ``-frames`` (partition on the
 raw frames instead of the CNN), ``-norm`` (values normalised by their range, Cp 0.5), ``-cp<c>``
-(Cp); ``-s<sigma>`` sets CEM/CMA-ES's sigma, ``-b<beta>`` iCEM's noise colour; ``-ar`` (any
-method) searches AR(1)-correlated logit coordinates (rho = AR_RHO,
-:class:`lap3.planning.action_noise.AR1Actions`)."""
+(Cp), ``-cat`` the categorical inner sampler (mutation and crossover of the leaf's best argmax
+plans, docs/algorithm.md §6) and ``-leng`` its Lengler schedule; ``-s<sigma>`` sets CEM/CMA-ES's
+sigma, ``-b<beta>`` iCEM's noise colour; ``-ar`` (any method) searches AR(1)-correlated logit
+coordinates (rho = AR_RHO, :class:`lap3.planning.action_noise.AR1Actions`)."""
 BUDGET = 2000
 BATCH = 20  # candidates per ask: rollouts are simulated in batches
 
@@ -76,6 +77,10 @@ def method_options(label: str) -> tuple[str, dict[str, Any], str, float, int]:
             latent = "none" if m == "nolatent" else latent
         elif base == "lap3" and m == "frames":
             latent = "frames"
+        elif base == "lap3" and m == "cat":  # breed argmax plans instead of moving logits
+            opts["sampler"] = "categorical"
+        elif base == "lap3" and m == "leng":
+            opts["mutation_schedule"] = "lengler"
         elif m.startswith("cp") and m[2:].replace(".", "").isdigit():
             opts["cp"] = float(m[2:])
         elif m.startswith("s") and m[1:].replace(".", "").isdigit():
@@ -135,7 +140,7 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=64)
     ap.add_argument("--tasks", default=",".join(TASKS))
     ap.add_argument("--methods", default=",".join(METHODS))
-    ap.add_argument("--seed-offset", type=int, default=0,
+    ap.add_argument("--first-seed", "--seed-offset", dest="seed_offset", type=int, default=0,
                     help="first environment seed (tuning runs use seeds apart from the table's)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", default="benchmarks/results/minigrid_authors.jsonl",

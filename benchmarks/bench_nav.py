@@ -44,7 +44,11 @@ B.5; with ``-L<n>``); ``-nogrow``, ``-recomb``, ``-stdsplit``, ``-ge20``, ``-bat
 ``-cnnbg`` revert one of the authors' code choices in ``lap3-paper`` (:data:`CODE_ABLATIONS`),
 ``-code0`` all of them (lap3's earlier paper preset); ``-grow``, ``-cmaws``, ``-rawsplit``, ``-gt20``,
 ``-batch1`` and ``-cnnmean`` turn one of them on in the recommended ``lap3`` (:data:`CODE_ON`);
-``-strict`` counts a goal only with no wall between agent and goal (any method). ``random`` is
+``-strict`` counts a goal only with no wall between agent and goal (any method); ``-b<beta>``
+sets the noise colour of iCEM's samples and of LaP3's initial design and warm starts, ``-p<n>``
+the population of CEM, iCEM and MPPI, ``-ar<digits>`` the correlation (``-ar95``: rho 0.95), and
+``-i<n>`` and ``-r<n>`` LaP3's initial samples and evaluations between rebuilds, ``-turbo`` its
+TuRBO inner solver (table 21). ``random`` is
 the authors' random shooting (actions from N(0, 1)), ``random-s8`` the same from N(0, 8^2)."""
 AR_RHO = 0.9
 ABLATIONS: dict[str, dict[str, Any]] = {
@@ -79,6 +83,9 @@ def method_options(label: str, task: str) -> tuple[str, dict[str, Any], str, flo
     parts = label.split("-")
     base, mods = parts[0], parts[1:]
     rho = AR_RHO if "ar" in mods else 0.0
+    for m in mods:  # -ar95: rho 0.95
+        if m.startswith("ar") and m[2:].isdigit():
+            rho = float("0." + m[2:])
     task_opts: dict[str, Any] = {"success": "strict"} if "strict" in mods else {}
     if base == "lap3":
         paper = "paper" in mods
@@ -110,6 +117,14 @@ def method_options(label: str, task: str) -> tuple[str, dict[str, Any], str, flo
                 opts["max_leaves"] = int(m[1:])
             elif m == "dil":
                 opts["split_policy"] = "diluted"
+            elif m.startswith("b") and m[1:].replace(".", "").isdigit():
+                opts["noise_beta"] = float(m[1:])  # iCEM's coloured noise in the leaf
+            elif m == "turbo":  # table 21: TuRBO as the inner solver
+                opts["sampler"] = "turbo"
+            elif m.startswith("i") and m[1:].isdigit():
+                opts["n_init"] = int(m[1:])
+            elif m.startswith("r") and m[1:].isdigit():
+                opts["repartition_every"] = int(m[1:])
         if "nolatent" in mods:
             latent = "none"
         return "lap3", opts, latent, rho, batch, task_opts
@@ -117,6 +132,10 @@ def method_options(label: str, task: str) -> tuple[str, dict[str, Any], str, flo
     for m in mods:
         if m.startswith("s") and m[1:].replace(".", "").isdigit():
             opts["sigma"] = float(m[1:])
+        elif base == "icem" and m.startswith("b") and m[1:].replace(".", "").isdigit():
+            opts["noise_beta"] = float(m[1:])
+        elif m.startswith("p") and m[1:].isdigit():
+            opts["popsize"] = int(m[1:])
     return base, opts, "none", rho, BATCH, task_opts
 
 
@@ -126,8 +145,8 @@ def one(task: str, label: str, seed: int, budget: int = BUDGET) -> dict[str, Any
     return episode_row(task, label, seed, budget, method, opts, latent, rho, batch, task_opts)
 
 
-def reuse_identical(rows: list[dict[str, Any]], out: Path, methods: list[str], tasks: list[str], seeds: int,
-                    budget: int) -> list[dict[str, Any]]:
+def reuse_identical(rows: list[dict[str, Any]], out: Path, methods: list[str], tasks: list[str],
+                    seeds: range, budget: int) -> list[dict[str, Any]]:
     """Records of labels that run exactly another stored label's trial (e.g. ``lap3-paper-cp2`` on
     MazeS3, where the paper preset's Cp is 2): copied from it, with ``same_as`` naming it, and
     appended to ``out``. Trials are deterministic per seed, so rerunning would give the same row."""
@@ -142,7 +161,7 @@ def reuse_identical(rows: list[dict[str, Any]], out: Path, methods: list[str], t
     for t in tasks:
         for m in methods:
             twins = [x for x in labels if x != m and key(x, t) == key(m, t)]
-            for s in range(seeds):
+            for s in seeds:
                 src = next((stored[t, x, s] for x in twins if (t, x, s) in stored), None)
                 if (t, m, s) not in stored and src is not None:
                     new.append({**src, "method": m, "same_as": src.get("same_as", src["method"])})
@@ -194,6 +213,28 @@ def paired(rows: list[dict[str, Any]], methods: list[str], tasks: list[str], bas
             se = d.std(ddof=1) / np.sqrt(len(d)) if len(d) > 1 else 0.0
             cells.append(f"{d.mean():+6.1f} ± {se:4.1f} n={len(d)}".rjust(24))
         print(f"{m:22s}" + "".join(cells))
+
+
+def best_labels(rows: list[dict[str, Any]], methods: list[str], tasks: list[str],
+                budget: int = BUDGET) -> dict[str, str]:
+    """The tuned label of each method: among the labels of ``methods`` sharing the base method
+    (the part before the first ``-``), the one with the highest success rate averaged over
+    ``tasks`` (each task weighs the same), ties broken by the mean return, then by the label.
+    Labels missing a task are not eligible."""
+    score: dict[str, tuple[float, float]] = {}
+    for m in methods:
+        per = [[r for r in rows if r["task"] == t and r["method"] == m and r["budget"] == budget]
+               for t in tasks]
+        if all(per):
+            # rounded: equal rates from different seeds must tie, not differ in the last bit
+            score[m] = (round(float(np.mean([np.mean([r["success"] for r in rs]) for rs in per])), 9),
+                        float(np.mean([np.mean([r["return"] for r in rs]) for rs in per])))
+    best: dict[str, str] = {}
+    for m in sorted(score):
+        base = m.split("-")[0]
+        if base not in best or score[m] > score[best[base]]:
+            best[base] = m
+    return best
 
 
 def speed() -> None:
@@ -253,7 +294,9 @@ def speed() -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--seeds", type=int, default=64)
+    ap.add_argument("--seeds", type=int, default=64, help="environment seeds per task")
+    ap.add_argument("--first-seed", type=int, default=0,
+                    help="first environment seed (tuning runs use seeds apart from the table's)")
     ap.add_argument("--tasks", default=",".join(TASKS),
                     help="navigation tasks (also MazeS4, MazeS5, which the paper does not have)")
     ap.add_argument("--methods", default=",".join(METHODS))
@@ -265,6 +308,8 @@ def main() -> None:
     ap.add_argument("--speed", action="store_true", help="time one trial by part instead")
     ap.add_argument("--report", action="store_true",
                     help="print the table of the trials stored so far, running none")
+    ap.add_argument("--tuned", action="store_true",
+                    help="also print each base method's best label over the tasks (tuning seeds)")
     ap.add_argument("--against", default=None, metavar="LABEL",
                     help="also print each label's paired difference in success %% against LABEL "
                          "(e.g. lap3-paper for the ablation rows)")
@@ -275,15 +320,20 @@ def main() -> None:
     tasks, methods = args.tasks.split(","), args.methods.split(",")
     out = Path(args.out)
     rows = load_rows(out)
+    seeds = range(args.first_seed, args.first_seed + args.seeds)
     if not args.report:
-        rows += reuse_identical(rows, out, methods, tasks, args.seeds, args.budget)
+        rows += reuse_identical(rows, out, methods, tasks, seeds, args.budget)
         have = {(r["task"], r["method"], r["seed"]) for r in rows if r["budget"] == args.budget}
-        jobs = [(t, m, s) for s in range(args.seeds) for t in tasks for m in methods if (t, m, s) not in have]
+        jobs = [(t, m, s) for s in seeds for t in tasks for m in methods if (t, m, s) not in have]
         rows += run_missing(one, jobs, out, args.workers, (args.budget,))
-    kept = [r for r in rows if r["seed"] < args.seeds and r["budget"] == args.budget]
+    kept = [r for r in rows if r["seed"] in seeds and r["budget"] == args.budget]
     table(kept, methods, tasks, args.budget)
     if args.against:
         paired(kept, methods, tasks, args.against, args.budget)
+    if args.tuned:
+        print(f"\nbest label per method over {', '.join(tasks)} (mean success, then mean return):")
+        for base, label in best_labels(kept, methods, tasks, args.budget).items():
+            print(f"  {base:8s} {label}")
 
 
 if __name__ == "__main__":

@@ -32,3 +32,34 @@ def test_paired_difference_sign(capsys: pytest.CaptureFixture[str]) -> None:
     bench_nav.paired(rows, ["abl"], ["MazeS3"], "base")
     line = next(x for x in capsys.readouterr().out.splitlines() if x.startswith("abl"))
     assert "+100.0 ±  0.0 n=3" in line
+
+
+def test_best_label_averages_success_over_tasks_then_return() -> None:
+    rows = []
+    for task, vals in (("MazeS3", {"icem-b1": [1, 1], "icem-b2": [1, 0], "mppi-s4": [0, 0]}),
+                       ("MazeS4", {"icem-b1": [0, 0], "icem-b2": [1, 0], "mppi-s4": [0, 0]})):
+        for m, v in vals.items():
+            rows += [_row(m, s, x, task=task) for s, x in enumerate(v)]
+    rows += [_row("icem-b3", 0, 1)]  # MazeS3 only: not eligible
+    # icem-b1 and -b2 both average 50 %: the mean return breaks the tie
+    for r in rows:
+        r["return"] = 1.0 if r["method"] == "icem-b2" else 0.0
+    best = bench_nav.best_labels(rows, ["icem-b1", "icem-b2", "icem-b3", "mppi-s4"],
+                                 ["MazeS3", "MazeS4"])
+    assert best == {"icem": "icem-b2", "mppi": "mppi-s4"}
+    rows = [_row("icem-b1", s, 1) for s in range(2)] + [_row("icem-b1", s, 0, "MazeS4") for s in range(2)]
+    rows += [{**_row("icem-b2", s, x, t), "return": 9.0}
+             for t, v in (("MazeS3", [0, 0]), ("MazeS4", [0, 1])) for s, x in enumerate(v)]
+    best = bench_nav.best_labels(rows, ["icem-b1", "icem-b2"], ["MazeS3", "MazeS4"])
+    assert best == {"icem": "icem-b1"}  # 50 % against 25 %, whatever the returns
+
+
+def test_equal_success_rates_tie_whatever_the_rounding() -> None:
+    # 3 saturated tasks and 7 + 4 against 5 + 6 successes of 12: both 47 of 60, but the means
+    # of the per-task rates differ in the last bit; the mean return must decide
+    tasks = ["t0", "t1", "t2", "t3", "t4"]
+    rows = []
+    for label, wins, ret in (("icem-x", [12, 12, 12, 7, 4], 0.0), ("icem-y", [12, 12, 12, 5, 6], 1.0)):
+        rows += [{**_row(label, s, float(s < w), t), "return": ret}
+                 for t, w in zip(tasks, wins, strict=True) for s in range(12)]
+    assert bench_nav.best_labels(rows, ["icem-x", "icem-y"], tasks) == {"icem": "icem-y"}

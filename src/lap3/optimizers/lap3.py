@@ -42,6 +42,7 @@ from lap3.samplers import (
     TuRBOSampler,
     UniformSampler,
 )
+from lap3.samplers.noise import sequence_noise
 from lap3.space import FloatArray
 
 # Child-stream keys (see Optimizer.child_rng).
@@ -129,6 +130,12 @@ class LaP3Config:
         tree_max_samples: Build the tree on at most this many samples: the best half of them
             and a random draw from the rest (all samples while the count is below it; the
             authors' budgets never exceed it). Keeps rebuilds cheap at large budgets.
+        noise_beta: Colour exponent of the Gaussian draws of the initial design (unbounded
+            spaces) and of the fresh warm starts, along the time axis of a flattened
+            (``horizon``, D / ``horizon``) sequence: iCEM's coloured noise inside the selected
+            leaf (:mod:`lap3.samplers.noise`; 0: white, the paper's).
+        horizon: Time steps of that sequence (:class:`lap3.Planner` sets the plan's; None:
+            every coordinate is a step).
         sampling_latent: Where the inner sampler searches: ``"none"`` (x) or ``"realnvp"``
             (the latent z of a RealNVP flow fitted to the samples, candidates mapped back by
             its inverse; the "-latent Phi_h" ablation, appendix F.7, table 19). The sampler's
@@ -182,6 +189,8 @@ class LaP3Config:
     split_policy: str = "breadth"
     batch: str = "leaf"
     tree_max_samples: int = 2000
+    noise_beta: float = 0.0
+    horizon: int | None = None
     sampling_latent: str = "none"
     flow_layers: int = 4
     flow_hidden: int = 64
@@ -233,7 +242,8 @@ class LaP3(Optimizer):
                                         persist=c.persist, max_streams=c.max_streams,
                                         first_from_prior=c.first_from_prior,
                                         first_wide=c.first_wide, warm_start=c.warm_start,
-                                        stall=c.stall, restart=c.restart)
+                                        stall=c.stall, restart=c.restart,
+                                        noise_beta=c.noise_beta, horizon=c.horizon)
         elif c.sampler == "turbo":
             self.sampler = TuRBOSampler(sspace, srng, batch=c.turbo_batch,
                                         max_regions=c.max_streams)
@@ -254,7 +264,14 @@ class LaP3(Optimizer):
                 self.sampler, RealNVP(self.dim, c.flow_layers, c.flow_hidden, rng=frng), frng,
                 steps=c.flow_steps, max_samples=c.flow_max_samples)
             self.sampler = self.flow_sampler
-        self._init_X = self.space.sample_init(self.child_rng(_RNG_INIT), c.n_init)
+        if c.noise_beta and self.dim % (c.horizon or self.dim):
+            raise ValueError(f"horizon: {c.horizon} does not divide the dimension {self.dim}")
+        irng = self.child_rng(_RNG_INIT)
+        if c.noise_beta and not self.space.bounded:
+            self._init_X = self.space.x0 + self.space.sigma0 * sequence_noise(
+                irng, c.noise_beta, c.n_init, self.dim, c.horizon)
+        else:
+            self._init_X = self.space.sample_init(irng, c.n_init)
         self._init_given = 0
         self.tree: PartitionTree | None = None
         self.latent_map: LatentMap | None = None

@@ -76,6 +76,13 @@ def check_lap3_config(cfg: LaP3Config) -> None:
                          f"{cfg.restart!r}")
     if cfg.max_leaves is not None:
         pos_int("max_leaves", 1)
+    if not (isinstance(cfg.noise_beta, int | float) and 0.0 <= cfg.noise_beta <= 4.0):
+        raise ValueError(f"noise_beta: expected a number in [0, 4], got {cfg.noise_beta!r}")
+    if cfg.noise_beta and cfg.sampler != "cmaes":
+        raise ValueError(f"noise_beta: colours the 'cmaes' sampler's warm starts; sampler="
+                         f"{cfg.sampler!r} draws its own candidates (use noise_beta=0)")
+    if cfg.horizon is not None:
+        pos_int("horizon", 1)
     if cfg.split_policy not in SPLIT_POLICIES:
         raise ValueError(f"split_policy: expected one of {', '.join(SPLIT_POLICIES)}, got "
                          f"{cfg.split_policy!r}")

@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 
 from lap3._numerics import mean_std
 from lap3.samplers.base import LeafContext, _in_region
+from lap3.samplers.noise import sequence_noise
 from lap3.space import FloatArray, Space
 
 
@@ -306,14 +307,21 @@ class CMAESSampler:
             ``"wide"`` (the warm start's mean with the prior's step size sigma0, a global
             restart centred by the tree) or ``"prior"`` (the space's x0 and sigma0, a plain
             CMA-ES restart).
+        noise_beta: Colour of the warm-start Gaussian's draws along the time axis of a
+            (``horizon``, D / ``horizon``) sequence (:func:`lap3.samplers.noise.sequence_noise`;
+            0: white). Persistent pycma runs draw white noise whatever it is.
+        horizon: Time steps of the flattened sequence (None: every coordinate is a step).
     """
 
     def __init__(self, space: Space, rng: np.random.Generator, popsize: int | None = None,
                  top_k: int = 20, sigma_mult: float = 1.0, sigma_min: float = 0.0,
                  persist: bool = True, max_streams: int = 8, region_tries: int = 8,
                  first_from_prior: bool = False, first_wide: bool = False,
-                 warm_start: str = "recombine", stall: int = 0, restart: str = "leaf") -> None:
+                 warm_start: str = "recombine", stall: int = 0, restart: str = "leaf",
+                 noise_beta: float = 0.0, horizon: int | None = None) -> None:
         self.space = space
+        self.noise_beta = float(noise_beta)
+        self.horizon = horizon
         self.rng = rng
         self.popsize = popsize
         self.top_k = top_k
@@ -363,7 +371,8 @@ class CMAESSampler:
             mean, sigma = warm_start(ctx.X, ctx.utility, self.top_k, self.sigma_mult,
                                      self.sigma_min, self.space.sigma0, self.warm_start)
             X = _in_region(ctx.region, self.space, n,
-                           lambda m, k: mean + k * sigma * self.rng.standard_normal((m, self.space.dim)),
+                           lambda m, k: mean + k * sigma * sequence_noise(
+                               self.rng, self.noise_beta, m, self.space.dim, self.horizon),
                            self.region_tries)
             return X, [None] * n
         X, ids = self.streams[sid].cma.ask(n)
