@@ -16,6 +16,12 @@ def lag1(U: np.ndarray) -> float:
     return float(np.corrcoef(U[:, :-1, 0].ravel(), U[:, 1:, 0].ravel())[0, 1])
 
 
+def cross(U: np.ndarray) -> float:
+    """Correlation of the two channels at the same step: about 0 when the noise is coloured
+    along the plan's time axis, high when it is coloured along the flattened vector."""
+    return float(np.corrcoef(U[:, :, 0].ravel(), U[:, :, 1].ravel())[0, 1])
+
+
 def test_white_sequence_noise_is_the_generators_own_draws():
     a = sequence_noise(np.random.default_rng(3), 0.0, 5, 12, 6)
     b = np.random.default_rng(3).standard_normal((5, 12))
@@ -37,6 +43,7 @@ def test_initial_design_is_coloured_and_keeps_the_prior_scale():
         X = opt.ask(400)
         assert X.std() == pytest.approx(8.0, rel=0.05)  # sigma0 * unit-variance noise
         assert low < lag1(X.reshape(400, H, A)) < high
+        assert abs(cross(X.reshape(400, H, A))) < 0.1
 
 
 def test_warm_start_draws_are_coloured_around_the_leafs_mean():
@@ -55,6 +62,7 @@ def test_warm_start_draws_are_coloured_around_the_leafs_mean():
         E = (X - mean) / sigma
         assert E.std() == pytest.approx(1.0, rel=0.05)
         got[beta] = lag1(E.reshape(500, H, A))
+        assert abs(cross(E.reshape(500, H, A))) < 0.1
     assert abs(got[0.0]) < 0.05 and got[2.0] > 0.9
 
 
@@ -87,3 +95,18 @@ def test_coloured_lap3_is_reproducible():
         return opt.ask(20)
 
     np.testing.assert_array_equal(run(), run())
+
+
+def test_lap3_gives_its_sampler_the_colour_and_the_horizon():
+    sp = Space.gaussian(np.zeros(H * A), 8.0)
+    opt = lap3.make_optimizer("lap3", sp, seed=3, noise_beta=2.0, horizon=H, n_init=20,
+                              repartition_every=20, persist=False)
+    X = opt.ask(20)
+    opt.tell(X, np.abs(X).sum(1))
+    R = []
+    for _ in range(10):  # each ask: one leaf's warm start, so the batch shares one mean
+        C = opt.ask(40)
+        opt.tell(C, np.abs(C).sum(1))
+        R.append(C - C.mean(0))
+    U = np.concatenate(R).reshape(-1, H, A)
+    assert lag1(U) > 0.8 and abs(cross(U)) < 0.1
