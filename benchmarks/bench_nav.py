@@ -125,6 +125,8 @@ def method_options(label: str, task: str) -> tuple[str, dict[str, Any], str, flo
                 opts["n_init"] = int(m[1:])
             elif m.startswith("r") and m[1:].isdigit():
                 opts["repartition_every"] = int(m[1:])
+            elif not _generic(m):
+                raise ValueError(f"label {label!r}: unknown modifier {m!r} for lap3")
         if "nolatent" in mods:
             latent = "none"
         return "lap3", opts, latent, rho, batch, task_opts
@@ -136,7 +138,14 @@ def method_options(label: str, task: str) -> tuple[str, dict[str, Any], str, flo
             opts["noise_beta"] = float(m[1:])
         elif m.startswith("p") and m[1:].isdigit():
             opts["popsize"] = int(m[1:])
+        elif not _generic(m):
+            raise ValueError(f"label {label!r}: unknown modifier {m!r} for {base}")
     return base, opts, "none", rho, BATCH, task_opts
+
+
+def _generic(mod: str) -> bool:
+    """Whether a label modifier applies to any method (read before the method's own)."""
+    return mod in ("ar", "strict", "paper", "pos") or (mod.startswith("ar") and mod[2:].isdigit())
 
 
 def one(task: str, label: str, seed: int, budget: int = BUDGET) -> dict[str, Any]:
@@ -318,6 +327,11 @@ def main() -> None:
         speed()
         return
     tasks, methods = args.tasks.split(","), args.methods.split(",")
+    for m in methods:
+        try:
+            method_options(m, tasks[0])
+        except ValueError as e:  # a typo in a label would otherwise run under a new name
+            ap.error(str(e))
     out = Path(args.out)
     rows = load_rows(out)
     seeds = range(args.first_seed, args.first_seed + args.seeds)

@@ -63,3 +63,16 @@ def test_equal_success_rates_tie_whatever_the_rounding() -> None:
         rows += [{**_row(label, s, float(s < w), t), "return": ret}
                  for t, w in zip(tasks, wins, strict=True) for s in range(12)]
     assert bench_nav.best_labels(rows, ["icem-x", "icem-y"], tasks) == {"icem": "icem-y"}
+
+
+@pytest.mark.parametrize("label", ["lap3-ar-stict", "icem-b1-q4", "mppi-turbo"])
+def test_a_mistyped_label_is_refused_not_run_under_a_new_name(label: str) -> None:
+    with pytest.raises(ValueError, match="unknown modifier"):
+        bench_nav.method_options(label, "MazeS4")
+
+
+def test_every_label_of_the_new_tables_parses() -> None:
+    for label in ("lap3-ar-strict", "lap3-ar95-i20-r20-cp0.25-strict", "lap3-ar-turbo-strict",
+                  "icem-b1-s8-p100-strict", "mppi-ar-s4-p50-strict", "lap3-paper-cp4", "random-s8"):
+        bench_nav.method_options(label, "MazeS4")
+    assert bench_nav.method_options("lap3-ar95-strict", "MazeS4")[3] == 0.95
