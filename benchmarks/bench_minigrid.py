@@ -33,11 +33,13 @@ METHODS = ("lap3", "cem", "cmaes", "random")
 """Labels: a registered method with its MiniGrid preset (:mod:`lap3.optimizers.presets`).
 ``lap3`` is the paper preset: the authors' code, one candidate per selection (``-batch20``: 20
 per ask; ``-code0``: none of the authors' code-level choices, lap3's earlier paper preset).
-LaP3 suffixes: ``-mean``, ``-nolatent``, ``-phih`` (tables 13, 17, 19), ``-frames`` (partition on the
-raw frames instead of the CNN), ``-norm`` (values normalised by their range, Cp 0.5), ``-cp<c>``
+LaP3 suffixes: ``-mean``, ``-nolatent``, ``-phih`` (tables 13, 17, 19), ``-frames`` (partition on
+the raw frames instead of the CNN), ``-state`` (on the progress latent,
+:mod:`lap3.latents.grid_state`), ``-norm`` (values normalised by their range, Cp 0.5), ``-cp<c>``
 (Cp), ``-cat`` the categorical inner sampler (mutation and crossover of the leaf's best argmax
-plans, docs/algorithm.md §6) and ``-leng`` its Lengler schedule; ``-s<sigma>`` sets CEM/CMA-ES's
-sigma, ``-b<beta>`` iCEM's noise colour; ``-ar`` (any method) searches AR(1)-correlated logit
+plans, docs/algorithm.md §6), ``-leng`` its Lengler schedule and ``-suf<percent>`` its suffix
+redraws; ``-s<sigma>`` sets CEM/CMA-ES's sigma, ``-b<beta>`` iCEM's noise colour; ``-ar`` (any
+method) searches AR(1)-correlated logit
 coordinates (rho = AR_RHO, :class:`lap3.planning.action_noise.AR1Actions`)."""
 BUDGET = 2000
 BATCH = 20  # candidates per ask: rollouts are simulated in batches
@@ -75,10 +77,12 @@ def method_options(label: str) -> tuple[str, dict[str, Any], str, float, int]:
         elif base == "lap3" and m in ABLATIONS:
             opts.update(ABLATIONS[m])
             latent = "none" if m == "nolatent" else latent
-        elif base == "lap3" and m == "frames":
-            latent = "frames"
+        elif base == "lap3" and m in ("frames", "state"):
+            latent = m
         elif base == "lap3" and m == "cat":  # breed argmax plans instead of moving logits
             opts["sampler"] = "categorical"
+        elif base == "lap3" and m.startswith("suf") and m[3:].isdigit():  # -suf50: suffix 0.5
+            opts["suffix"] = int(m[3:]) / 100
         elif base == "lap3" and m == "leng":
             opts["mutation_schedule"] = "lengler"
         elif m.startswith("cp") and m[2:].replace(".", "").isdigit():
@@ -135,6 +139,50 @@ def paired(rows: list[dict[str, Any]], methods: list[str], tasks: list[str], aga
         print(f"{m:16s}" + "".join(cells))
 
 
+def target_margins(rows: list[dict[str, Any]], method: str, peers: list[str], tasks: list[str],
+                   key: str = "return") -> list[tuple[str, str, float, float, float]]:
+    """Issue 16 §2's test: per task, ``method``'s smallest lead over the peers.
+
+    Peers are grouped by their base name (``icem-b0`` and ``icem-b1`` are one peer, iCEM); each
+    group is represented on each task by its label with the highest mean ``key`` there (its best
+    β, chosen after the fact, which favours the peer). Returns, per task, (task, the closest
+    peer's label, mean paired difference, its s.e., their ratio z), z = ±inf for a difference
+    with no spread.
+    """
+    by = {(r["task"], r["method"], r["seed"]): r[key] for r in rows}
+    out = []
+    for t in tasks:
+        mine = {s: v for (tt, m, s), v in by.items() if tt == t and m == method}
+        groups: dict[str, list[str]] = {}
+        for p in peers:
+            groups.setdefault(p.split("-")[0], []).append(p)
+        worst: tuple[str, str, float, float, float] | None = None
+        for labels in groups.values():
+            means = {lab: [by[(t, lab, s)] for s in mine if (t, lab, s) in by] for lab in labels}
+            best = max(labels, key=lambda lab: float(np.mean(means[lab])) if means[lab] else -np.inf)
+            d = np.array([v - by[(t, best, s)] for s, v in mine.items() if (t, best, s) in by])
+            if len(d) < 2:
+                continue
+            se = float(d.std(ddof=1) / np.sqrt(len(d)))
+            m = float(d.mean())
+            z = m / se if se > 0 else (np.inf if m > 0 else -np.inf if m < 0 else 0.0)
+            if worst is None or z < worst[4]:
+                worst = (t, best, m, se, z)
+        if worst is not None:
+            out.append(worst)
+    return out
+
+
+def print_target(rows: list[dict[str, Any]], method: str, peers: list[str], tasks: list[str]) -> None:
+    """Print :func:`target_margins` and how many tasks clear 2 s.e. (issue 16 §2 asks for 4 of 6)."""
+    print(f"\n{method} against every peer (each at its best label per task): smallest paired lead in return")
+    margins = target_margins(rows, method, peers, tasks)
+    for t, lab, m, se, z in margins:
+        print(f"  {t:18s} closest {lab:22s} {m:+8.2f} ± {se:5.2f}  ({z:+.1f} s.e.)")
+    n_ahead = sum(z > 2 for *_, z in margins)
+    print(f"  ahead of every peer by more than 2 s.e. on {n_ahead} of {len(margins)} tasks")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--seeds", type=int, default=64)
@@ -153,6 +201,8 @@ def main() -> None:
                          "--verify of each and finding them unchanged (e.g. the peers' rows)")
     ap.add_argument("--verify", type=int, default=3, help="trials re-run per label with --reuse")
     ap.add_argument("--against", default="lap3", help="label of the paired differences")
+    ap.add_argument("--target", default=None, metavar="LABEL",
+                    help="issue 16 §2: LABEL's smallest lead over the other methods per task")
     args = ap.parse_args()
     if args.speed:
         from bench_minigrid_speed import speed
@@ -176,6 +226,8 @@ def main() -> None:
     table(rows, methods, tasks, args.budget)
     if args.against in methods:
         paired(rows, methods, tasks, args.against)
+    if args.target:
+        print_target(rows, args.target, [m for m in methods if m != args.target], tasks)
 
 
 if __name__ == "__main__":

@@ -76,3 +76,32 @@ def test_every_label_of_the_new_tables_parses() -> None:
                   "icem-b1-s8-p100-strict", "mppi-ar-s4-p50-strict", "lap3-paper-cp4", "random-s8"):
         bench_nav.method_options(label, "MazeS4")
     assert bench_nav.method_options("lap3-ar95-strict", "MazeS4")[3] == 0.95
+
+
+def _mg(method: str, seed: int, ret: float, task: str = "MultiRoom-N6") -> dict[str, object]:
+    return {"task": task, "method": method, "seed": seed, "budget": 2000, "success": 0.0,
+            "return": ret, "wall": 1.0}
+
+
+def test_minigrid_target_takes_each_peer_at_its_best_label_and_the_closest_peer() -> None:
+    import bench_minigrid
+
+    rows = [_mg("lap3-x", s, v) for s, v in enumerate([3.0, 5.0, 4.0, 6.0])]
+    rows += [_mg("cem", s, v) for s, v in enumerate([0.0, 0.0, 0.0, 0.0])]
+    rows += [_mg("icem-b0", s, v) for s, v in enumerate([-9.0, -9.0, -9.0, -9.0])]
+    rows += [_mg("icem-b1", s, v) for s, v in enumerate([2.0, 2.0, 3.0, 3.0])]  # iCEM's best
+    rows += [_mg("lap3-x", 9, 100.0), _mg("cem", 8, 100.0)]  # unpaired seeds count for nobody
+    (task, lab, m, se, z), = bench_minigrid.target_margins(rows, "lap3-x", ["cem", "icem-b0", "icem-b1"],
+                                                           ["MultiRoom-N6"])
+    # against icem-b1: differences 1, 3, 1, 3 -> mean 2, s.e. sqrt(4/3)/2 = 0.577, z = 3.46
+    assert (task, lab) == ("MultiRoom-N6", "icem-b1")
+    assert m == pytest.approx(2.0) and se == pytest.approx((4 / 3) ** 0.5 / 2)
+    assert z == pytest.approx(2.0 / ((4 / 3) ** 0.5 / 2))
+
+
+def test_minigrid_target_counts_a_tie_without_spread_as_no_lead() -> None:
+    import bench_minigrid
+
+    rows = [_mg(m, s, 1.0, "DoorKey-6x6") for m in ("lap3-x", "cem") for s in range(5)]
+    (*_, z), = bench_minigrid.target_margins(rows, "lap3-x", ["cem"], ["DoorKey-6x6"])
+    assert z == 0.0

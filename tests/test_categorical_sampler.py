@@ -202,3 +202,54 @@ def test_shift_probability_one_gives_only_shifts_of_the_leaf_best():
     P = X[1].reshape(L, k)
     for c in C.reshape(40, L, k):
         assert sorted(map(tuple, c)) == sorted(map(tuple, P))
+
+
+def test_suffix_keeps_a_prefix_of_the_leaf_best_and_redraws_every_row_after_it():
+    L, k, n = 12, 5, 400
+    X = np.random.default_rng(4).normal(size=(3, L * k))
+    s = sampler(L, k, seed=5, crossover=0.0, suffix=1.0)
+    C, _ = s.propose(ctx(X, [0.0, 3.0, 1.0]), n)  # parent: row 1
+    R, P = C.reshape(n, L, k), X[1].reshape(L, k)
+    same = np.all(R == P, axis=2)  # (n, L): row left exactly as the parent's
+    cuts = np.argmin(same, axis=1)  # the first row that was touched
+    for i in range(n):
+        assert same[i, : cuts[i]].all()
+        # every row from the cut on is a permutation of the parent's row (a prior draw again)
+        np.testing.assert_array_equal(np.sort(R[i, cuts[i]:], axis=1), np.sort(P[cuts[i]:], axis=1))
+    # the cut is uniform over the positions (a permuted row may equal its parent by chance, so
+    # the first touched row is at or after it): early and late cuts both occur
+    assert (cuts == 0).mean() > 0.03 and (cuts >= L - 3).mean() > 0.1
+    # far more positions change than point mutations' two: about half the plan on average
+    changed = (s.sequences(C) != s.sequences(X[1:2])).sum(axis=1)
+    assert 0.25 * L < changed.mean() < 0.6 * L
+
+
+def test_suffix_zero_gives_point_mutations_only():
+    L, k = 30, 4
+    X = np.random.default_rng(6).normal(size=(2, L * k))
+    s = sampler(L, k, seed=1, crossover=0.0, mutation_rate=1.0, suffix=0.0)
+    C, _ = s.propose(ctx(X, [1.0, 0.0]), 100)
+    assert np.all((s.sequences(C) != s.sequences(X[:1])).sum(axis=1) == 1)
+
+
+def test_config_checks_suffix():
+    with pytest.raises(ValueError, match="suffix"):
+        LaP3Config(sampler="categorical", categories=4, suffix=1.5)
+
+
+def test_suffix_candidates_are_new_sequences():
+    L, k = 4, 2  # 16 sequences in all: repeats would be likely without the seen check
+    X = np.random.default_rng(2).normal(size=(1, L * k))
+    s = sampler(L, k, seed=3, crossover=0.0, suffix=1.0)
+    C, _ = s.propose(ctx(X, [0.0]), 10)
+    seqs = {tuple(q) for q in s.sequences(np.vstack([X, C]))}
+    assert len(seqs) == 11
+
+
+def test_lap3_passes_suffix_to_its_sampler():
+    def evaluate(state, seqs):
+        return -np.abs(np.asarray(seqs)).sum(axis=(1, 2)), None
+
+    p = lap3.Planner("lap3", horizon=5, action_dim=3, evaluate=evaluate, budget=20,
+                     sampler="categorical", n_init=5, suffix=0.7)
+    assert p.new_optimizer().sampler.suffix == 0.7

@@ -87,6 +87,8 @@ class LaP3Config:
         crossover: Probability that it crosses the leaf's best with another of its ``parents``.
         shift: Probability that its first change moves one position to another (the rows between
             move by one) instead of substituting a choice: for ordering problems.
+        suffix: Probability that it keeps a random prefix of the parent and redraws the rest
+            (exploration continued from where the parent's plan had got to).
         parents: The leaf's best samples it breeds from.
         turbo_batch: Candidates per TuRBO Thompson-sampling batch.
         persist: Keep CMA-ES runs alive across selections and rebuilds (lap3) or restart
@@ -170,6 +172,7 @@ class LaP3Config:
     mutation_schedule: str = "fixed"
     crossover: float = 0.5
     shift: float = 0.0
+    suffix: float = 0.0
     parents: int = 5
     persist: bool = True
     popsize: int | None = None
@@ -254,7 +257,7 @@ class LaP3(Optimizer):
                                  "does not combine with sampling_latent='realnvp'")
             self.sampler = CategoricalSampler(sspace, srng, c.categories, c.mutation_rate,
                                               c.crossover, c.parents, schedule=c.mutation_schedule,
-                                              shift=c.shift)
+                                              shift=c.shift, suffix=c.suffix)
         else:
             self.sampler = UniformSampler(sspace, srng)
         self.flow_sampler: FlowSampler | None = None

@@ -39,7 +39,7 @@ def check_lap3_config(cfg: LaP3Config) -> None:
         v = getattr(cfg, name)
         if not (isinstance(v, int | float) and np.isfinite(v) and v >= 0):
             raise ValueError(f"{name}: expected a finite number >= 0, got {v!r}")
-    for name in ("crossover", "shift"):
+    for name in ("crossover", "shift", "suffix"):
         v = getattr(cfg, name)
         if not (isinstance(v, int | float) and 0 <= v <= 1):
             raise ValueError(f"{name}: expected a probability in [0, 1], got {v!r}")

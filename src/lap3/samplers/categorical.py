@@ -17,6 +17,12 @@ is taken out and put in at another position, and the rows between move up or dow
 ordering problem (compiler passes, where a pass only helps after another has run) this moves a
 choice earlier or later without changing the others, which substitutions cannot do.
 
+With probability ``suffix`` the candidate is a continuation instead of a mutation: it keeps the
+parent's rows before a uniformly chosen position t and redraws every row from t on (each row's
+logits in a random order, so again a draw of the prior). For a plan executed from a fixed start
+this restarts exploration from the state the parent reached at step t, as Go-Explore does (Ecoffet
+et al., 2021), where point mutations change a long plan only locally.
+
 ``schedule="lengler"`` raises the rate early in the run: ``max(mutation_rate, length * 1.54468 *
 ln(n) / n)`` positions for the n-th sequence seen (Lengler's schedule for the (1+1) EA, the
 mutation of nevergrad's DiscreteLenglerOnePlusOne), from nearly random plans to local moves.
@@ -49,11 +55,13 @@ class CategoricalSampler:
         top_k: The leaf's best samples that take part.
         tries: Redraws of a candidate that repeats a seen sequence.
         schedule: ``"fixed"`` or ``"lengler"`` (see the module docstring).
+        suffix: Probability that a candidate keeps a prefix of the parent and redraws the rest.
     """
 
     def __init__(self, space: Space, rng: np.random.Generator, categories: int,
                  mutation_rate: float = 2.0, crossover: float = 0.5, top_k: int = 5,
-                 tries: int = 32, schedule: str = "fixed", shift: float = 0.0) -> None:
+                 tries: int = 32, schedule: str = "fixed", shift: float = 0.0,
+                 suffix: float = 0.0) -> None:
         if categories < 2 or space.dim % categories:
             raise ValueError(f"categories: the plan's {space.dim} logits are not rows of "
                              f"{categories} choices (need a divisor of {space.dim}, >= 2)")
@@ -64,6 +72,7 @@ class CategoricalSampler:
         self.mutation_rate = min(max(float(mutation_rate), 1.0), float(self.length))
         self.crossover = float(crossover)
         self.shift = float(shift)
+        self.suffix = float(suffix)
         self.top_k = int(top_k)
         self.tries = int(tries)
         if schedule not in SCHEDULES:
@@ -118,6 +127,13 @@ class CategoricalSampler:
                 rows[t, new] = rows[t, old] + 1.0
             seq[t] = new
 
+    def _redraw_suffix(self, x: FloatArray, seq: NDArray[np.intp]) -> None:
+        """Redraw rows t.. of (x, seq) in place, t uniform: each row's logits permuted at random."""
+        cut = int(self.rng.integers(self.length))
+        rows = x.reshape(self.length, self.k)
+        rows[cut:] = self.rng.permuted(rows[cut:], axis=1)
+        seq[cut:] = np.argmax(rows[cut:], axis=1)
+
     def propose(self, ctx: LeafContext, n: int) -> tuple[FloatArray, list[Any]]:
         """``n`` candidates bred from the leaf's best samples."""
         X = np.asarray(ctx.X, float)
@@ -134,7 +150,10 @@ class CategoricalSampler:
                     take = self.rng.random(self.length) < 0.5
                     x.reshape(self.length, self.k)[take] = X[j].reshape(self.length, self.k)[take]
                     seq[take] = S[j][take]
-                self._mutate(x, seq)
+                if self.suffix > 0 and self.rng.random() < self.suffix:
+                    self._redraw_suffix(x, seq)
+                else:
+                    self._mutate(x, seq)
                 if seq.tobytes() not in self._seen:
                     break
             self._seen.add(seq.tobytes())

@@ -11,6 +11,8 @@ returned with the returns (LaP3 partitions on them, ``latent="features"``; see
   every 10 steps (docs/tasks.md §8; :class:`lap3.latents.grid_cnn.GridCNN`, weights seeded by the
   episode seed);
 * ``"frames"``: those frames themselves, flattened (zero after an early end);
+* ``"state"``: four progress numbers per frame, the agent's cell, keys picked up and doors opened
+  (:func:`lap3.latents.grid_state.grid_state_features`; a lap3 option, not in the paper);
 * ``"none"``: no features (partition on x: the "-nolatent" ablation of table 17).
 
 The search space is unbounded with prior N(0, 1): the authors' sigma_init = 1 off MiniWorld.
@@ -29,7 +31,7 @@ from lap3.tasks.base import GaussianPlan
 
 SIGMA_INIT = 1.0
 """Prior standard deviation of every logit (the authors' sigma_init off MiniWorld)."""
-LATENTS = ("cnn", "frames", "none")
+LATENTS = ("cnn", "frames", "state", "none")
 
 ABLATIONS: dict[str, dict[str, Any]] = {
     "mean": {"node_value": "mean"},  # table 13
@@ -48,7 +50,7 @@ class MiniGridObjective(GaussianPlan):
     Attributes:
         task: One of :data:`lap3.envs.minigrid_tasks.TASKS`.
         seed: Environment seed (trial i uses seed i).
-        latent: ``"cnn"``, ``"frames"`` or ``"none"`` (see the module).
+        latent: ``"cnn"``, ``"frames"``, ``"state"`` or ``"none"`` (see the module).
         horizon: The episode length H; x has H * 6 coordinates.
     """
 
@@ -111,6 +113,10 @@ class MiniGridObjective(GaussianPlan):
             return 0
         if self.latent == "frames":
             return n_frames * e.width * e.height * 3
+        if self.latent == "state":
+            from lap3.latents.grid_state import N_PER_FRAME
+
+            return n_frames * N_PER_FRAME
         return int(self._cnn.n_features(n_frames, e.width, e.height))
 
     def features(self, ro: Any) -> FloatArray | None:
@@ -119,6 +125,10 @@ class MiniGridObjective(GaussianPlan):
             return None
         if self.latent == "frames":
             return ro.frames.reshape(len(ro.frames), -1).astype(float)
+        if self.latent == "state":
+            from lap3.latents.grid_state import grid_state_features
+
+            return grid_state_features(ro.frames, ro.start_frame)
         return np.asarray(self._cnn.encode(ro.frames, ro.start_frame), dtype=float)
 
     def evaluate(self, state: Any, action_seqs: Any) -> tuple[FloatArray, FloatArray | None]:
