@@ -38,7 +38,9 @@ the raw frames instead of the CNN), ``-state`` (on the progress latent,
 :mod:`lap3.latents.grid_state`), ``-norm`` (values normalised by their range, Cp 0.5), ``-cp<c>``
 (Cp), ``-cat`` the categorical inner sampler (mutation and crossover of the leaf's best argmax
 plans, docs/algorithm.md §6), ``-leng`` its Lengler schedule and ``-suf<percent>`` its suffix
-redraws; ``-s<sigma>`` sets CEM/CMA-ES's sigma, ``-b<beta>`` iCEM's noise colour; ``-ar`` (any
+redraws, ``-i<n>`` the initial prior samples,
+``-std`` lap3's standardised split (the authors' is raw) and ``-vw<w>`` its value weight;
+``-s<sigma>`` sets CEM/CMA-ES's sigma, ``-b<beta>`` iCEM's noise colour; ``-ar`` (any
 method) searches AR(1)-correlated logit
 coordinates (rho = AR_RHO, :class:`lap3.planning.action_noise.AR1Actions`)."""
 BUDGET = 2000
@@ -83,6 +85,12 @@ def method_options(label: str) -> tuple[str, dict[str, Any], str, float, int]:
             opts["sampler"] = "categorical"
         elif base == "lap3" and m.startswith("suf") and m[3:].isdigit():  # -suf50: suffix 0.5
             opts["suffix"] = int(m[3:]) / 100
+        elif base == "lap3" and m == "std":  # z-score the latent (lap3's split) instead of raw
+            opts["standardize"] = True
+        elif base == "lap3" and m.startswith("vw") and m[2:].replace(".", "").isdigit():
+            opts["value_weight"] = float(m[2:])
+        elif base == "lap3" and m.startswith("i") and m[1:].isdigit():  # -i200: n_init 200
+            opts["n_init"] = int(m[1:])
         elif base == "lap3" and m == "leng":
             opts["mutation_schedule"] = "lengler"
         elif m.startswith("cp") and m[2:].replace(".", "").isdigit():

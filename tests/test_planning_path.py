@@ -185,7 +185,8 @@ def test_cli_plan_honours_the_preset(capsys: pytest.CaptureFixture[str]) -> None
     paper = capsys.readouterr().out
     assert "'cp': 2.0" in paper and "action_corr" not in paper and "success rule paper" in paper
     assert main(["plan", "DoorKey-6x6", "--budget", "40", "--preset", "recommended"]) == 0
-    assert "recommended LaP3 on minigrid tasks is the paper's" in capsys.readouterr().out
+    mg = capsys.readouterr().out
+    assert "'sampler': 'categorical'" in mg and "'suffix': 0.25" in mg and "'cp': 0.5" in mg
 
 
 def test_partition_view_is_read_only_and_matches_the_walk() -> None:

@@ -72,6 +72,15 @@ COMPILER_LAP3: dict[str, Any] = dict(n_init=5, repartition_every=10, cp=1.0)
 every 10 evaluations (the paper does not say; with 50 it would never rebuild) and Cp chosen on
 the held-out program (docs/tasks.md §10; the returns are fractions of the -O0 count)."""
 
+RECOMMENDED_MINIGRID_LAP3: dict[str, Any] = dict(normalize=True, cp=0.5, sampler="categorical", suffix=0.25)
+"""lap3's LaP3 on the MiniGrid tasks, on top of the paper's (:data:`PAPER_LAP3`, 20 candidates per
+ask): values normalised by their range with Cp 0.5, and the categorical inner sampler breeding
+argmax plans, a quarter of them continuations of a prefix of the leaf's best; the partition on
+the progress latent (:mod:`lap3.latents.grid_state`). Chosen on environment seeds 1000-1015 and
+measured on seeds 0-63 (README, "Measured: MiniGrid"). lap3's standardised split was measured
+worse here (KeyCorridorS3R4: -1.1 +- 0.4 in return on the tuning seeds), so the authors' raw
+split stays."""
+
 MOLECULE_CP = 0.5
 """The paper's Cp on the molecule tasks (appendix H.3)."""
 
@@ -151,9 +160,9 @@ def lap3_options(name: str, family: str = "synthetic", task: str | None = None) 
 
     ``"synthetic"``: the paper's tree and UCB with the authors' default Cp 1 (``"paper"``), or
     :class:`~lap3.optimizers.lap3.LaP3Config`'s defaults (``"recommended"``). ``"nav"``:
-    :data:`RECOMMENDED_PLANNING_LAP3` is recommended. MiniGrid and policy search: no setting has
-    been measured better than the paper's yet, so ``"recommended"`` is the paper's text
-    (:data:`PAPER_TEXT_LAP3`) there.
+    :data:`RECOMMENDED_PLANNING_LAP3` is recommended; ``"minigrid"``:
+    :data:`RECOMMENDED_MINIGRID_LAP3`. Policy search: no setting has been measured better than the
+    paper's yet, so ``"recommended"`` is the paper's text (:data:`PAPER_TEXT_LAP3`) there.
     """
     check_preset(name)
     _check_family(family)
@@ -163,6 +172,8 @@ def lap3_options(name: str, family: str = "synthetic", task: str | None = None) 
         return {**PAPER_LAP3, "cp": 1.0} if name == "paper" else {}
     if name == "recommended" and family == "nav":
         return {**RECOMMENDED_PLANNING_LAP3, "latent": "features"}
+    if name == "recommended" and family == "minigrid":
+        return {**PAPER_LAP3, "latent": "features", **RECOMMENDED_MINIGRID_LAP3}
     if name == "recommended" and family in ("control", "pets"):
         return {**RECOMMENDED_CONTROL_LAP3, "latent": "features"}
     if family == "molecules":
@@ -174,7 +185,7 @@ def lap3_options(name: str, family: str = "synthetic", task: str | None = None) 
             return {**PAPER_LAP3, "latent": "features", **COMPILER_LAP3}
         return {**RECOMMENDED_PLANNING_LAP3, "latent": "features", **COMPILER_LAP3, "cp": 0.5}
     cp = PAPER_CP.get(task or "", PAPER_CP_DEFAULT) if family in ("nav", "nav-policy") else PAPER_CP_DEFAULT
-    # Recommended on MiniGrid and policy search: the paper's text, as measured there (the
+    # Recommended on policy search: the paper's text, as measured there (the
     # authors' code-level choices have not been measured better on those families).
     base = PAPER_LAP3 if name == "paper" else PAPER_TEXT_LAP3
     return {**base, "latent": "features", "cp": cp}
@@ -225,6 +236,8 @@ def preset(name: str, method: str, family: str = "synthetic", task: str | None =
         task_opts["latent"] = "none"  # only LaP3 partitions on features: skip rendering, the CNN
     if family == "control" and method == "lap3" and name == "recommended":
         task_opts["latent"] = "none"  # the plans partition better than the rollout states
+    if family == "minigrid" and method == "lap3" and name == "recommended":
+        task_opts["latent"] = "state"  # the progress latent (lap3.latents.grid_state)
     if family in ("nav", "pets-nav") and name == "recommended":
         planner = {"action_corr": ACTION_CORR}
         task_opts["success"] = "strict"
@@ -233,7 +246,7 @@ def preset(name: str, method: str, family: str = "synthetic", task: str | None =
         if family == "nav":
             task_opts["latent"] = "cnn-authors"
     note = ""
-    if name == "recommended" and method == "lap3" and family in ("minigrid", "nav-policy"):
+    if name == "recommended" and method == "lap3" and family == "nav-policy":
         note = (f"the recommended LaP3 on {family} tasks is the paper's: no other setting has been "
                 "measured better there yet")
     return Preset(name, opts, planner, task_opts, note)
