@@ -79,7 +79,7 @@ def method_options(label: str) -> tuple[str, dict[str, Any], str, float, int]:
         elif base == "lap3" and m in ABLATIONS:
             opts.update(ABLATIONS[m])
             latent = "none" if m == "nolatent" else latent
-        elif base == "lap3" and m in ("frames", "state"):
+        elif base == "lap3" and m in ("frames", "state", "progress"):
             latent = m
         elif base == "lap3" and m == "cat":  # breed argmax plans instead of moving logits
             opts["sampler"] = "categorical"

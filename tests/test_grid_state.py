@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from lap3.latents.grid_state import AGENT, DOOR, KEY, grid_state_features
+from lap3.latents.grid_state import AGENT, DOOR, KEY, grid_progress_features, grid_state_features
 
 pytest.importorskip("minigrid")
 
@@ -93,3 +93,26 @@ def test_ending_next_to_the_ball_shows_the_locked_door_open() -> None:
 def test_frames_of_the_wrong_shape_are_refused() -> None:
     with pytest.raises(ValueError, match="frames must be"):
         grid_state_features(np.zeros((3, 4, 5, 3), dtype=np.uint8), np.zeros((4, 5, 3), dtype=np.uint8))
+
+
+def test_progress_features_are_the_last_and_the_largest_progress() -> None:
+    start = _frame((1, 2), key=True, door_state=2)
+    frames = np.zeros((2, 3, 4, 5, 3), dtype=np.uint8)
+    frames[0, 0] = _frame((2, 1), key=False, door_state=2)  # key taken ...
+    frames[0, 1] = _frame((2, 1), key=False, door_state=0)  # ... door opened ...
+    frames[0, 2] = _frame((2, 1), key=True, door_state=1)  # ... key dropped, door closed again
+    frames[1] = start  # nothing done
+    got = grid_progress_features(frames, start)
+    np.testing.assert_allclose(got, [[0, 0, 1, 1], [0, 0, 0, 0]])
+
+
+def test_the_progress_latent_through_the_objective() -> None:
+    from lap3.tasks.minigrid import MiniGridObjective
+
+    obj = MiniGridObjective("KeyCorridorS3R3", seed=0, latent="progress")
+    X = np.random.default_rng(1).normal(size=(50, obj.horizon * 6))
+    ro = obj.rollout(X)
+    _, feats = obj(X)
+    assert feats is not None and feats.shape == (50, obj.n_features) == (50, 4)
+    full = grid_state_features(ro.frames, ro.start_frame).reshape(50, -1, 4)[:, :, 2:]
+    np.testing.assert_allclose(feats, np.concatenate([full[:, -1], full.max(axis=1)], axis=1))

@@ -75,3 +75,11 @@ def grid_state_features(frames: NDArray[np.uint8], start_frame: NDArray[np.uint8
     out[..., 2] = (start[2] - filled[..., 2]) / max(start[2], 1.0)
     out[..., 3] = (filled[..., 3] - start[3]) / max(float(doors0), 1.0)
     return out.reshape(n, n_frames * N_PER_FRAME)
+
+
+def grid_progress_features(frames: NDArray[np.uint8], start_frame: NDArray[np.uint8]) -> NDArray[np.float64]:
+    """The progress alone (B, 4): keys taken and doors opened at the end and at most over the
+    episode, without the agent's cells (:func:`grid_state_features`' last two columns)."""
+    f = grid_state_features(frames, start_frame)
+    f = f.reshape(len(f), -1, N_PER_FRAME)[:, :, 2:]
+    return np.concatenate([f[:, -1], f.max(axis=1)], axis=1)

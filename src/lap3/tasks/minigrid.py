@@ -31,7 +31,7 @@ from lap3.tasks.base import GaussianPlan
 
 SIGMA_INIT = 1.0
 """Prior standard deviation of every logit (the authors' sigma_init off MiniWorld)."""
-LATENTS = ("cnn", "frames", "state", "none")
+LATENTS = ("cnn", "frames", "state", "progress", "none")
 
 ABLATIONS: dict[str, dict[str, Any]] = {
     "mean": {"node_value": "mean"},  # table 13
@@ -117,6 +117,8 @@ class MiniGridObjective(GaussianPlan):
             from lap3.latents.grid_state import N_PER_FRAME
 
             return n_frames * N_PER_FRAME
+        if self.latent == "progress":
+            return 4
         return int(self._cnn.n_features(n_frames, e.width, e.height))
 
     def features(self, ro: Any) -> FloatArray | None:
@@ -129,6 +131,10 @@ class MiniGridObjective(GaussianPlan):
             from lap3.latents.grid_state import grid_state_features
 
             return grid_state_features(ro.frames, ro.start_frame)
+        if self.latent == "progress":
+            from lap3.latents.grid_state import grid_progress_features
+
+            return grid_progress_features(ro.frames, ro.start_frame)
         return np.asarray(self._cnn.encode(ro.frames, ro.start_frame), dtype=float)
 
     def evaluate(self, state: Any, action_seqs: Any) -> tuple[FloatArray, FloatArray | None]:
