@@ -55,7 +55,7 @@ def test_plan_cli_on_a_minigrid_task(capsys: pytest.CaptureFixture[str], tmp_pat
     assert "1080-D, latent cnn" in out and "rollouts    60" in out
     assert png.read_bytes().startswith(b"\x89PNG")
     assert main(["plan", "DoorKey-6x6", "--latent", "positions", "--no-progress"]) == 2
-    assert "latent: expected one of cnn, frames, state, none" in capsys.readouterr().err
+    assert "latent: expected one of cnn, frames, state, progress, none" in capsys.readouterr().err
 
 
 def test_path_follows_the_executed_plan() -> None:
