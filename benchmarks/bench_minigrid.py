@@ -34,7 +34,7 @@ METHODS = ("lap3", "cem", "cmaes", "random")
 ``lap3`` is the paper preset: the authors' code, one candidate per selection (``-batch20``: 20
 per ask; ``-code0``: none of the authors' code-level choices, lap3's earlier paper preset).
 LaP3 suffixes: ``-mean``, ``-nolatent``, ``-phih`` (tables 13, 17, 19), ``-frames`` (partition on
-the raw frames instead of the CNN), ``-state`` (on the progress latent,
+the raw frames instead of the CNN), ``-state`` (on the state latent,
 :mod:`lap3.latents.grid_state`), ``-norm`` (values normalised by their range, Cp 0.5), ``-cp<c>``
 (Cp), ``-cat`` the categorical inner sampler (mutation and crossover of the leaf's best argmax
 plans, docs/algorithm.md §6), ``-leng`` its Lengler schedule and ``-suf<percent>`` its suffix

@@ -1,4 +1,4 @@
-"""A compact progress latent for MiniGrid episodes: where the agent went and what it changed.
+"""Compact state latents for MiniGrid episodes: where the agent went and what it changed.
 
 Next to the random 3-D CNN of the paper (:mod:`lap3.latents.grid_cnn`, docs/tasks.md §8), which
 compresses whole frames, this latent keeps only what a MiniGrid task's progress consists of. For

@@ -76,10 +76,10 @@ RECOMMENDED_MINIGRID_LAP3: dict[str, Any] = dict(normalize=True, cp=0.5, sampler
 """lap3's LaP3 on the MiniGrid tasks, on top of the paper's (:data:`PAPER_LAP3`, 20 candidates per
 ask): values normalised by their range with Cp 0.5, and the categorical inner sampler breeding
 argmax plans, a quarter of them continuations of a prefix of the leaf's best; the partition on
-the progress latent (:mod:`lap3.latents.grid_state`). Chosen on environment seeds 1000-1015 and
-measured on seeds 0-63 (README, "Measured: MiniGrid"). lap3's standardised split was measured
-worse here (KeyCorridorS3R4: -1.1 +- 0.4 in return on the tuning seeds), so the authors' raw
-split stays."""
+the state latent (``latent="state"``, :mod:`lap3.latents.grid_state`). Chosen on environment
+seeds 1000-1015 and measured on seeds 0-63 (README, "Measured: MiniGrid"). lap3's standardised
+split was measured worse here (KeyCorridorS3R4: -1.1 +- 0.4 in return on the tuning seeds), so
+the authors' raw split stays."""
 
 MOLECULE_CP = 0.5
 """The paper's Cp on the molecule tasks (appendix H.3)."""
@@ -237,7 +237,7 @@ def preset(name: str, method: str, family: str = "synthetic", task: str | None =
     if family == "control" and method == "lap3" and name == "recommended":
         task_opts["latent"] = "none"  # the plans partition better than the rollout states
     if family == "minigrid" and method == "lap3" and name == "recommended":
-        task_opts["latent"] = "state"  # the progress latent (lap3.latents.grid_state)
+        task_opts["latent"] = "state"  # the state latent (lap3.latents.grid_state)
     if family in ("nav", "pets-nav") and name == "recommended":
         planner = {"action_corr": ACTION_CORR}
         task_opts["success"] = "strict"
