@@ -20,7 +20,7 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import numpy as np  # noqa: E402
 
-from _trials import episode_row, load_rows, reuse_verified, run_missing  # noqa: E402
+from _trials import episode_row, load_rows, paired_diffs, reuse_verified, run_missing  # noqa: E402
 from lap3.envs.minigrid_tasks import TASKS as _GRID_TASKS  # noqa: E402
 from lap3.runner.tables_minigrid import PAPER_RETURNS  # noqa: E402
 
@@ -157,18 +157,18 @@ def target_margins(rows: list[dict[str, Any]], method: str, peers: list[str], ta
     peer's label, mean paired difference, its s.e., their ratio z), z = ±inf for a difference
     with no spread.
     """
-    by = {(r["task"], r["method"], r["seed"]): r[key] for r in rows}
+    by = {(r["task"], r["method"], r["seed"]): r for r in rows}
+    groups: dict[str, list[str]] = {}
+    for p in peers:
+        groups.setdefault(p.split("-")[0], []).append(p)
     out = []
     for t in tasks:
-        mine = {s: v for (tt, m, s), v in by.items() if tt == t and m == method}
-        groups: dict[str, list[str]] = {}
-        for p in peers:
-            groups.setdefault(p.split("-")[0], []).append(p)
         worst: tuple[str, str, float, float, float] | None = None
         for labels in groups.values():
-            means = {lab: [by[(t, lab, s)] for s in mine if (t, lab, s) in by] for lab in labels}
+            means = {lab: [by[(t, lab, s)][key] for (tt, m, s) in by if tt == t and m == method
+                           and (t, lab, s) in by] for lab in labels}
             best = max(labels, key=lambda lab: float(np.mean(means[lab])) if means[lab] else -np.inf)
-            d = np.array([v - by[(t, best, s)] for s, v in mine.items() if (t, best, s) in by])
+            d = np.array(paired_diffs(by, t, method, best, key))
             if len(d) < 2:
                 continue
             se = float(d.std(ddof=1) / np.sqrt(len(d)))

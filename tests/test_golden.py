@@ -56,7 +56,6 @@ def test_golden_recommendations():
         # "x_also": other exact outputs of an external library, seen in environments built from the
         # same pins (nevergrad's NGOpt returns coordinates 2 and 4 swapped in some; it runs scipy's
         # COBYLA, and scipy is not pinned; the cause is not established)
-        xs = [rec["x"], *rec.get("x_also", [])]
-        if not any(np.allclose(current[m]["x"], x, rtol=1e-9, atol=1e-12) for x in xs[1:]):
+        if not any(np.allclose(current[m]["x"], x, rtol=1e-9, atol=1e-12) for x in rec.get("x_also", [])):
             np.testing.assert_allclose(current[m]["x"], rec["x"], rtol=1e-9, atol=1e-12, err_msg=m)
         assert current[m]["fun"] == pytest.approx(rec["fun"], rel=1e-9, abs=1e-12), m

@@ -28,6 +28,8 @@ AGENT, DOOR, KEY = 10, 4, 5
 DOOR_OPEN = 0
 """``minigrid.core.constants.STATE_TO_IDX["open"]``."""
 N_PER_FRAME = 4
+N_PROGRESS = 4
+"""Columns of :func:`grid_progress_features`."""
 
 
 def _frame_numbers(frames: NDArray[np.uint8], start_kind: NDArray[np.uint8]

@@ -13,6 +13,8 @@ returned with the returns (LaP3 partitions on them, ``latent="features"``; see
 * ``"frames"``: those frames themselves, flattened (zero after an early end);
 * ``"state"``: four progress numbers per frame, the agent's cell, keys picked up and doors opened
   (:func:`lap3.latents.grid_state.grid_state_features`; a lap3 option, not in the paper);
+* ``"progress"``: keys taken and doors opened alone, at the end and at most
+  (:func:`lap3.latents.grid_state.grid_progress_features`; a lap3 option);
 * ``"none"``: no features (partition on x: the "-nolatent" ablation of table 17).
 
 The search space is unbounded with prior N(0, 1): the authors' sigma_init = 1 off MiniWorld.
@@ -50,7 +52,7 @@ class MiniGridObjective(GaussianPlan):
     Attributes:
         task: One of :data:`lap3.envs.minigrid_tasks.TASKS`.
         seed: Environment seed (trial i uses seed i).
-        latent: ``"cnn"``, ``"frames"``, ``"state"`` or ``"none"`` (see the module).
+        latent: ``"cnn"``, ``"frames"``, ``"state"``, ``"progress"`` or ``"none"`` (see the module).
         horizon: The episode length H; x has H * 6 coordinates.
     """
 
@@ -113,12 +115,12 @@ class MiniGridObjective(GaussianPlan):
             return 0
         if self.latent == "frames":
             return n_frames * e.width * e.height * 3
-        if self.latent == "state":
-            from lap3.latents.grid_state import N_PER_FRAME
+        from lap3.latents.grid_state import N_PER_FRAME, N_PROGRESS
 
+        if self.latent == "state":
             return n_frames * N_PER_FRAME
         if self.latent == "progress":
-            return 4
+            return N_PROGRESS
         return int(self._cnn.n_features(n_frames, e.width, e.height))
 
     def features(self, ro: Any) -> FloatArray | None:
