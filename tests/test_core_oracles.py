@@ -473,6 +473,35 @@ def test_a_run_that_stalls_is_retired_and_the_restart_starts_where_the_rule_says
     assert run.sigma == pytest.approx(sigma, rel=1e-12)
 
 
+@pytest.mark.parametrize("elitist", [False, True])
+def test_elitist_runs_are_pycmas_plus_selection(elitist):
+    """``elitist``: a persistent run is pycma's CMA-ES with ``CMA_elitist``. Oracle: a plain
+    pycma run from the same mean, step and normal draws, told the same values (an objective
+    whose values rise with time, so that the best-ever point is re-injected every generation)."""
+    import cma
+
+    space = Space.gaussian(np.zeros(4), 1.0)
+    s = CMAESSampler(space, np.random.default_rng(5), popsize=6, top_k=5, persist=True,
+                     first_from_prior=True, elitist=elitist)
+    draws = np.random.default_rng(5)
+    ref = cma.CMAEvolutionStrategy(np.zeros(4), 1.0, {
+        "randn": lambda *shape: draws.standard_normal(shape), "seed": np.nan, "verbose": -9,
+        "popsize": 6, "CMA_elitist": elitist, "AdaptSigma": cma.sigma_adaptation.CMAAdaptSigmaCSA,
+        "tolfun": 0.0, "tolfunhist": 0.0, "tolflatfitness": 1e9, "tolstagnation": int(1e9)})
+    ctx = _leaf(3, 12, dim=4)
+    rows = iter(range(1000, 2000))
+    for gen in range(5):
+        X, toks = s.propose(ctx, 6)
+        R = np.array(ref.ask())
+        np.testing.assert_allclose(X, R, rtol=1e-12, atol=1e-12)
+        vals = (X**2).sum(1) + 10.0 * gen
+        s.observe(toks, vals, np.array([next(rows) for _ in toks]))
+        ref.tell(list(R), vals.tolist())
+    run = s.streams[toks[0][0]].cma
+    assert run.es.opts["CMA_elitist"] is elitist
+    np.testing.assert_allclose(run.mean, ref.mean, rtol=1e-12, atol=1e-12)
+
+
 def test_stall_and_restart_are_validated():
     with pytest.raises(ValueError, match="stall"):
         LaP3Config(stall=-1)
@@ -506,6 +535,18 @@ def test_lap3_passes_stall_to_its_runs_on_a_plateau():
             opt.tell(X, np.ones(len(X)))
         retired[stall] = opt.sampler.n_retired
     assert retired[0] == 0 and retired[40] >= 3
+
+
+def test_lap3_passes_elitist_to_its_runs():
+    """Through the optimiser: ``elitist=True`` makes every persistent run pycma-elitist."""
+    for elitist in (False, True):
+        opt = make_optimizer("lap3", Space.box(-5, 5, dim=3), seed=0, n_init=20,
+                             elitist=elitist)
+        for _ in range(10):
+            X = opt.ask(5)
+            opt.tell(X, (X**2).sum(1))
+        assert opt.sampler.streams
+        assert all(st.cma.es.opts["CMA_elitist"] is elitist for st in opt.sampler.streams.values())
 
 
 @pytest.mark.parametrize("dim", [3, 7])

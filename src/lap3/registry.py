@@ -19,7 +19,7 @@ _BUILTIN: dict[str, str] = {
     "cem": "lap3.optimizers.cem:CEM",
     "cmaes": "lap3.optimizers.cmaes:CMAES",
     "icem": "lap3.optimizers.icem:ICEM",
-    "lamcts": "lap3.optimizers.lap3:LaMCTS",
+    "lamcts": "lap3.optimizers.lamcts:LaMCTS",
     "lap3": "lap3.optimizers.lap3:LaP3",
     "mppi": "lap3.optimizers.mppi:MPPI",
     "nevergrad": "lap3.optimizers.nevergrad_opt:Nevergrad",

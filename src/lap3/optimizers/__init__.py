@@ -4,7 +4,8 @@
 from lap3.optimizers.cem import CEM
 from lap3.optimizers.cmaes import CMAES
 from lap3.optimizers.icem import ICEM
-from lap3.optimizers.lap3 import LaMCTS, LaP3, LaP3Config
+from lap3.optimizers.lamcts import LaMCTS
+from lap3.optimizers.lap3 import LaP3, LaP3Config
 from lap3.optimizers.mppi import MPPI
 from lap3.optimizers.random_search import RandomSearch
 from lap3.optimizers.voo import VOO

@@ -138,6 +138,9 @@ class LaP3Config:
         restart: How a run starts when every earlier one has stopped or retired: ``"leaf"``
             (the leaf's warm start), ``"wide"`` (its mean, the prior's sigma0) or ``"prior"``
             (x0, sigma0).
+        elitist: Persistent CMA-ES runs keep their best point in the selection (pycma's
+            ``CMA_elitist``, plus-selection): better on BBOB's weakly structured multimodal
+            functions f20-24, worse on f15-19 (README, "Measured: BBOB").
         restrict_to_region: Reject candidates outside the leaf's region (LaMCTS); needs a
             latent computable from x.
         max_depth: Depth limit of the tree.
@@ -207,6 +210,7 @@ class LaP3Config:
     first_wide: bool = False
     stall: int | None = None
     restart: str = "leaf"
+    elitist: bool = False
     restrict_to_region: bool = False
     max_depth: int = 64
     max_leaves: int | None = None
@@ -267,7 +271,7 @@ class LaP3(Optimizer):
                                         first_from_prior=c.first_from_prior,
                                         first_wide=c.first_wide, warm_start=c.warm_start,
                                         stall=resolve_stall(c.stall, self.dim),
-                                        restart=c.restart,
+                                        restart=c.restart, elitist=c.elitist,
                                         noise_beta=c.noise_beta, horizon=c.horizon)
         elif c.sampler == "turbo":
             self.sampler = TuRBOSampler(sspace, srng, batch=c.turbo_batch,
@@ -476,28 +480,3 @@ class LaP3(Optimizer):
         if toks:
             self.sampler.observe(toks, np.asarray(vals), np.asarray(idxs, dtype=np.intp))
 
-
-@dataclass(frozen=True)
-class LaMCTSConfig(LaP3Config):
-    """LaMCTS (Wang et al. 2020) as the paper's baseline: mean UCB, partition on x (with the
-    value), candidates restricted to the region, a fresh warm-started CMA-ES per selection
-    (the appendix's LaMCTS-CMA; the original used TuRBO/BO). Its initial samples, Cp, step
-    multiplier and restarts stay at LaP3's black-box defaults of before 2026-12-24."""
-
-    node_value: str = "mean"
-    latent: str = "x"
-    persist: bool = False
-    n_init: int = 50
-    cp: float = 0.001
-    sigma_mult: float = 1.0
-    first_from_prior: bool = False
-    stall: int | None = 0
-    restrict_to_region: bool = True
-    repartition_every: int = 20
-
-
-class LaMCTS(LaP3):
-    """LaMCTS baseline (see :class:`LaMCTSConfig`)."""
-
-    name = "lamcts"
-    Config = LaMCTSConfig

@@ -307,6 +307,7 @@ class CMAESSampler:
             ``"wide"`` (the warm start's mean with the prior's step size sigma0, a global
             restart centred by the tree) or ``"prior"`` (the space's x0 and sigma0, a plain
             CMA-ES restart).
+        elitist: Persistent runs use pycma's plus-selection (``CMA_elitist``).
         noise_beta: Colour of the warm-start Gaussian's draws along the time axis of a
             (``horizon``, D / ``horizon``) sequence (:func:`lap3.samplers.noise.sequence_noise`;
             0: white). Persistent pycma runs draw white noise whatever it is.
@@ -318,7 +319,7 @@ class CMAESSampler:
                  persist: bool = True, max_streams: int = 8, region_tries: int = 8,
                  first_from_prior: bool = False, first_wide: bool = False,
                  warm_start: str = "recombine", stall: int = 0, restart: str = "leaf",
-                 noise_beta: float = 0.0, horizon: int | None = None) -> None:
+                 elitist: bool = False, noise_beta: float = 0.0, horizon: int | None = None) -> None:
         self.space = space
         self.noise_beta = float(noise_beta)
         self.horizon = horizon
@@ -341,6 +342,7 @@ class CMAESSampler:
                              f"got {restart!r}")
         self.stall = int(stall)
         self.restart = restart
+        self.elitist = bool(elitist)
         self.n_retired = 0  # runs retired for stalling
         self.streams: dict[int, _Stream] = {}
         self._leaf_stream: dict[tuple[int, ...], int] = {}
@@ -423,7 +425,8 @@ class CMAESSampler:
         best_local = int(np.argmax(ctx.utility))
         # a persistent run starts isotropic (a diagonal warm start's mean step)
         popsize = batch_popsize(self.space.dim, n, self.popsize)  # no batch over two generations
-        cma = CMAStream(mean, float(np.mean(sigma)), self.rng, self.space, popsize=popsize)
+        cma = CMAStream(mean, float(np.mean(sigma)), self.rng, self.space, popsize=popsize,
+                        options={"CMA_elitist": True} if self.elitist else None)
         sid = self._next_id
         self._next_id += 1
         anchor = int(ctx.indices[best_local])
