@@ -126,3 +126,51 @@ def test_fuzzed_partition_invariants(n, k, seed):
     leaves = tree.build_all()
     allidx = np.sort(np.concatenate([lf.indices for lf in leaves]))
     assert np.array_equal(allidx, np.arange(n))
+
+
+def test_svm_on_repeated_rows_is_the_svm_on_them_merged_with_weights():
+    """Discrete latents repeat rows. The split's SVM merges identical (row, label) pairs into
+    one of weight m; oracle: scikit-learn's RBF SVC fitted on every repeated row, whose
+    decision values it must reproduce (to the solver's tolerance), conflicting labels included."""
+    from sklearn.svm import SVC
+
+    from lap3.partition.split import _merge_duplicates
+
+    rng = np.random.default_rng(3)
+    base = rng.integers(0, 3, size=(25, 4)).astype(float)  # few distinct values, as MiniGrid's
+    X = base[rng.integers(0, len(base), 400)]
+    y = (X.sum(1) + rng.normal(0, 1.0, len(X)) > 4).astype(np.intp)  # overlapping labels
+    Xm, ym, w, inv = _merge_duplicates(X, y)
+    assert w is not None and inv is not None and len(Xm) < 60 and w.sum() == len(X)
+    np.testing.assert_array_equal(Xm[inv], X)
+    np.testing.assert_array_equal(ym[inv], y)
+    gamma = 0.25
+    full = SVC(kernel="rbf", gamma=gamma, C=1.0, tol=1e-6).fit(X, y)
+    merged = SVC(kernel="rbf", gamma=gamma, C=1.0, tol=1e-6).fit(Xm, ym, sample_weight=w)
+    np.testing.assert_allclose(merged.decision_function(X), full.decision_function(X), atol=1e-4)
+    # unique rows pass through unchanged
+    U = rng.normal(size=(30, 3))
+    out = _merge_duplicates(U, rng.integers(0, 2, 30))
+    assert out[0] is U and out[2] is None and out[3] is None
+
+
+def test_split_on_a_repeated_latent_matches_the_unmerged_boundary():
+    """Through split_node: on a latent of few distinct rows the split's boundary is that of an
+    RBF SVC fitted on all the (repeated) rows against the 2-means clusters (labels and decision
+    values, to libsvm's tolerance)."""
+    from sklearn.svm import SVC
+
+    from lap3.partition.split import _zscore, two_means
+
+    rng = np.random.default_rng(8)
+    Z = rng.integers(0, 2, size=(300, 4)).astype(float)
+    u = Z @ np.array([1.0, 0.5, 0.0, 0.0]) + rng.normal(0, 0.3, 300)
+    cfg = SplitConfig(standardize=True)
+    res = split_node(Z, u, np.random.default_rng(0), cfg)
+    assert res is not None
+    Zs, _, _ = _zscore(Z)
+    P = np.column_stack([Zs / 2.0, _zscore(u[:, None])[0][:, 0]])
+    clusters = two_means(P, np.random.default_rng(0), cfg.kmeans_restarts)
+    ref = SVC(kernel="rbf", gamma=1.0 / 4, C=cfg.svm_c, tol=1e-6).fit(Zs, clusters)
+    np.testing.assert_array_equal(res.labels, ref.predict(Zs))
+    np.testing.assert_allclose(res.svm.decision(Zs), ref.decision_function(Zs), atol=2e-3)

@@ -236,6 +236,25 @@ def two_means(P: FloatArray, rng: np.random.Generator, restarts: int = 3,
     return best
 
 
+def _merge_duplicates(X: Any, y: IntArray) -> tuple[Any, IntArray, FloatArray | None,
+                                                   IntArray | None]:
+    """The SVM's training rows with identical (row, label) pairs merged into one of weight m
+    (its C scaled by m): the same dual problem, since duplicates enter it only through the sum
+    of their multipliers. Discrete latents (MiniGrid's progress) repeat most rows, and libsvm
+    on the repeated rows took 0.4 s per fit. Returns (rows, labels, weights, inverse), with
+    None weights and inverse when every pair is unique (the rows unchanged)."""
+    key = np.concatenate([X, y[:, None].astype(X.dtype)], axis=1)
+    uniq, first, inv, counts = np.unique(key, axis=0, return_index=True, return_inverse=True,
+                                         return_counts=True)
+    if uniq.shape[0] == X.shape[0]:
+        return X, y, None, None
+    order = np.argsort(first, kind="stable")  # the merged rows in their first occurrence's order
+    rank = np.empty_like(order)
+    rank[order] = np.arange(order.size)
+    return (X[first[order]], y[first[order]], counts[order].astype(float),
+            rank[np.asarray(inv).reshape(-1)])
+
+
 def split_node(Z: FloatArray, utility: FloatArray, rng: np.random.Generator,
                config: SplitConfig) -> SplitResult | None:
     """Split one node's samples (latent Z (n, k), utility (n,), higher is better).
@@ -287,7 +306,7 @@ def split_node(Z: FloatArray, utility: FloatArray, rng: np.random.Generator,
         train = np.sort(np.concatenate(parts))
     # The RBF kernel of the training rows by one matrix product: libsvm's own kernel loop costs
     # ~0.1 s per fit on 500 x 960 latents, most of a split. Same SVM up to rounding.
-    Xt = Zs[train]
+    Xt, yt, weight, inv = _merge_duplicates(Zs[train], clusters[train])
     gamma = 1.0 / k
     sq = np.einsum("ij,ij->i", Xt, Xt)
     K = np.exp(-gamma * np.maximum(sq[:, None] - 2.0 * (Xt @ Xt.T) + sq[None, :], 0.0)).astype(float)
@@ -303,14 +322,15 @@ def split_node(Z: FloatArray, utility: FloatArray, rng: np.random.Generator,
             with warnings.catch_warnings(), sklearn.config_context(assume_finite=True,
                                                                    skip_parameter_validation=True):
                 warnings.simplefilter("ignore", ConvergenceWarning)
-                svc.fit(K, clusters[train])
+                svc.fit(K, yt, sample_weight=weight)
         except (ValueError, np.linalg.LinAlgError):
             return None
         cand = SvmBoundary.from_svc(svc, gamma, Xt)
         # Decision values: of the training rows from the kernel matrix the SVM was fitted on
         # (no second kernel evaluation), of the others by the boundary.
         f = np.empty(n)
-        f[train] = K[:, svc.support_] @ cand.coef + cand.intercept
+        f_t = K[:, svc.support_] @ cand.coef + cand.intercept
+        f[train] = f_t if inv is None else f_t[inv]
         if rest.size:
             f[rest] = cand.decision(Zs[rest])
         pred = np.where(f > 0, cand.classes[1], cand.classes[0]).astype(np.intp)
