@@ -26,7 +26,10 @@ defaults until 2026-12-24, written out: 50 initial samples, Cp 0.001, the first 
 warm-started in the best leaf with step multiplier 1, no retirement), ``lap3-turbo`` (its TuRBO
 inner solver), ``cma-ipop`` / ``cma-bipop`` (pycma's ``fmin2`` with 9 restarts, start uniform
 in [-4, 4]^D, sigma0 2, box-bounded), ``ngopt`` (nevergrad's NGOpt, one ask at a time),
-``optuna-cma`` (optuna's ``CmaEsSampler`` with IPOP restarts).
+``optuna-cma`` (optuna's ``CmaEsSampler`` with IPOP restarts). ``--variant NAME=JSON`` adds a
+LaP3 label with its options, stored in each record, so a file's variants are reported and
+resumed by name: ``lap3-elitist`` (``{"elitist": true}``) and ``lap3-st5D``
+(``{"stall_per_dim": 5}``) in ``bbob.jsonl``.
 """
 
 from __future__ import annotations

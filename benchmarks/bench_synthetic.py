@@ -10,6 +10,10 @@ where it stopped (``--out``). Time it on an otherwise idle machine.
 
     python benchmarks/bench_synthetic.py --seeds 10 --workers 1
     python benchmarks/bench_synthetic.py --cases ackley-20 --methods lap3,cmaes --seeds 3
+
+Labels beyond the registered methods: ``lap3-turbo`` (the TuRBO inner solver on the tree settings
+it was measured with), ``lap3-before`` (the black-box defaults until 2026-12-24) and
+``lap3-elitist`` (the default with ``elitist=True``).
 """
 
 from __future__ import annotations
@@ -40,6 +44,7 @@ LABELS: dict[str, tuple[str, dict[str, Any]]] = {  # extra labels: (method, opti
     # the paper's inner solver in 20-D (table 4), on the tree settings it was measured with
     "lap3-turbo": ("lap3", {**LAP3_BEFORE, "sampler": "turbo"}),
     "lap3-before": ("lap3", LAP3_BEFORE),
+    "lap3-elitist": ("lap3", {"elitist": True}),
 }
 
 

@@ -140,7 +140,8 @@ class LaP3Config:
             (x0, sigma0).
         elitist: Persistent CMA-ES runs keep their best point in the selection (pycma's
             ``CMA_elitist``, plus-selection): better on BBOB's weakly structured multimodal
-            functions f20-24, worse on f15-19 (README, "Measured: BBOB").
+            and ill-conditioned functions, worse on f15-19 and on 100-D Levy (README,
+            "Measured: BBOB"; docs/algorithm.md §6).
         restrict_to_region: Reject candidates outside the leaf's region (LaMCTS); needs a
             latent computable from x.
         max_depth: Depth limit of the tree.
