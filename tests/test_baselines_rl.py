@@ -133,6 +133,16 @@ def test_tiny_ppo_deterministic() -> None:
     assert not np.array_equal(plan[:10], plan3[:10])
 
 
+def test_ppo_leaves_no_log_folder_in_the_temp_directory(tmp_path, monkeypatch) -> None:
+    """SB3's default logger creates tempdir/SB3-<time> at every learn(); lap3's PPO must not."""
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    monkeypatch.delenv("SB3_LOGDIR", raising=False)
+    ppo_plan("SelectObj", 1, episodes=2, n_envs=2, n_steps=64, batch_size=64, n_epochs=1)
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_policy_plan_pads_after_early_end() -> None:
     lay = _open_room(True)
 

@@ -354,6 +354,14 @@ def ppo_plan(task: str, seed: int, episodes: int = 2000, n_envs: int = 8, *,
         cbs.extend(callback if isinstance(callback, Sequence) else [callback])
     opts = {**DEFAULT_PPO, "device": "cpu", **ppo_kwargs}
     model = PPO("MlpPolicy", env, seed=int(seed), verbose=verbose, **opts)
+    if opts.get("tensorboard_log") is None:
+        # SB3's own logger makes a tempdir/SB3-<time> folder at every learn(), even when it
+        # writes nothing there: log to stdout only (verbose) or nowhere.
+        import sys
+
+        from stable_baselines3.common.logger import HumanOutputFormat, Logger
+
+        model.set_logger(Logger(None, [HumanOutputFormat(sys.stdout)] if verbose else []))
     # Every copy ends an episode at least every T steps, so ceil(episodes / n) rounds of T steps
     # per copy reach the budget; the callback stops training there.
     rounds = -(-int(episodes) // env.num_envs)
