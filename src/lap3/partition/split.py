@@ -243,6 +243,11 @@ def _merge_duplicates(X: Any, y: IntArray) -> tuple[Any, IntArray, FloatArray | 
     of their multipliers. Discrete latents (MiniGrid's progress) repeat most rows, and libsvm
     on the repeated rows took 0.4 s per fit. Returns (rows, labels, weights, inverse), with
     None weights and inverse when every pair is unique (the rows unchanged)."""
+    # Equal rows project equally, so distinct projections rule duplicates out cheaply (np.unique
+    # over rows costs 20 ms on 500 x 960 latents, where duplicates are rare).
+    proj = X @ np.random.default_rng(0).standard_normal(X.shape[1]).astype(X.dtype)
+    if np.unique(proj).size == X.shape[0]:
+        return X, y, None, None
     key = np.concatenate([X, y[:, None].astype(X.dtype)], axis=1)
     uniq, first, inv, counts = np.unique(key, axis=0, return_index=True, return_inverse=True,
                                          return_counts=True)
