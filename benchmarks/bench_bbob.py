@@ -163,10 +163,11 @@ def one(fid: int, dim: int, instance: int, method: str, budget_factor: int,
                               problem_class=ioh.ProblemClass.BBOB)
     f = Counted(problem, budget_factor * dim)
     seed = instance
+    variant = (variants or {}).get(method)
     t0 = time.perf_counter()
     try:
-        if variants and method in variants:
-            run_lap3(f, dim, seed, variant_options(variants[method], dim))
+        if variant is not None:
+            run_lap3(f, dim, seed, variant_options(variant, dim))
         elif method == "lap3":
             run_lap3(f, dim, seed, {})
         elif method == "lap3-before":
@@ -188,8 +189,8 @@ def one(fid: int, dim: int, instance: int, method: str, budget_factor: int,
     row = {"fid": fid, "dim": dim, "instance": instance, "method": method,
            "budget": f.budget, "evals": f.n, "regret": f.best, "at": f.at.tolist(),
            "curve": curve, "wall": wall}
-    if variants and method in variants:
-        row["options"] = variants[method]
+    if variant is not None:
+        row["options"] = variant
     return row
 
 

@@ -21,6 +21,7 @@ torch and stable-baselines3 are imported on first use; without them :func:`ppo_p
 from __future__ import annotations
 
 import functools
+import sys
 import time
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any
@@ -357,8 +358,6 @@ def ppo_plan(task: str, seed: int, episodes: int = 2000, n_envs: int = 8, *,
     if opts.get("tensorboard_log") is None:
         # SB3's own logger makes a tempdir/SB3-<time> folder at every learn(), even when it
         # writes nothing there: log to stdout only (verbose) or nowhere.
-        import sys
-
         from stable_baselines3.common.logger import HumanOutputFormat, Logger
 
         model.set_logger(Logger(None, [HumanOutputFormat(sys.stdout)] if verbose else []))
