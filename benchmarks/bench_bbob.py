@@ -28,8 +28,9 @@ inner solver), ``cma-ipop`` / ``cma-bipop`` (pycma's ``fmin2`` with 9 restarts, 
 in [-4, 4]^D, sigma0 2, box-bounded), ``ngopt`` (nevergrad's NGOpt, one ask at a time),
 ``optuna-cma`` (optuna's ``CmaEsSampler`` with IPOP restarts). ``--variant NAME=JSON`` adds a
 LaP3 label with its options, stored in each record, so a file's variants are reported and
-resumed by name: ``lap3-elitist`` (``{"elitist": true}``) and ``lap3-st5D``
-(``{"stall_per_dim": 5}``) in ``bbob.jsonl``.
+resumed by name: ``lap3-elitist`` (``{"elitist": true}``), ``lap3-st5D``
+(``{"stall_per_dim": 5}``) and ``lap3-turbo-warm`` (TuRBO as it was until 2026-12-24: ``{"sampler":
+"turbo", "turbo_fit": "warm", "turbo_restart_design": 0}``) in ``bbob.jsonl``.
 """
 
 from __future__ import annotations

@@ -48,7 +48,8 @@ B.5; with ``-L<n>``); ``-nogrow``, ``-recomb``, ``-stdsplit``, ``-ge20``, ``-bat
 sets the noise colour of iCEM's samples and of LaP3's initial design and warm starts, ``-p<n>``
 the population of CEM, iCEM and MPPI, ``-ar<digits>`` the correlation (``-ar95``: rho 0.95), and
 ``-i<n>`` and ``-r<n>`` LaP3's initial samples and evaluations between rebuilds, ``-turbo`` its
-TuRBO inner solver (table 21). ``random`` is
+TuRBO inner solver (table 21; ``-turbowarm``: TuRBO as it was until 2026-12-24, warm GP refits
+and restarts at the leaf's best point). ``random`` is
 the authors' random shooting (actions from N(0, 1)), ``random-s8`` the same from N(0, 8^2)."""
 AR_RHO = 0.9
 ABLATIONS: dict[str, dict[str, Any]] = {
@@ -121,6 +122,8 @@ def method_options(label: str, task: str) -> tuple[str, dict[str, Any], str, flo
                 opts["noise_beta"] = float(m[1:])  # iCEM's coloured noise in the leaf
             elif m == "turbo":  # table 21: TuRBO as the inner solver
                 opts["sampler"] = "turbo"
+            elif m == "turbowarm":  # TuRBO as it was until 2026-12-24
+                opts.update(sampler="turbo", turbo_fit="warm", turbo_restart_design=0)
             elif m.startswith("i") and m[1:].isdigit():
                 opts["n_init"] = int(m[1:])
             elif m.startswith("r") and m[1:].isdigit():

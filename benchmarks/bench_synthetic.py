@@ -43,6 +43,11 @@ METHODS = ["lap3", "lamcts", "cmaes", "cem", "voo", "random", "ngopt"]
 LABELS: dict[str, tuple[str, dict[str, Any]]] = {  # extra labels: (method, options)
     # the paper's inner solver in 20-D (table 4), on the tree settings it was measured with
     "lap3-turbo": ("lap3", {**LAP3_BEFORE, "sampler": "turbo"}),
+    # TuRBO as it was until 2026-12-24: warm GP refits every 20 points, restarts at the best point
+    "lap3-turbo-warm": ("lap3", {**LAP3_BEFORE, "sampler": "turbo", "turbo_fit": "warm",
+                                 "turbo_restart_design": 0}),
+    "lap3-turbo-fit": ("lap3", {**LAP3_BEFORE, "sampler": "turbo", "turbo_restart_design": 0}),
+    "lap3-turbo-restart": ("lap3", {**LAP3_BEFORE, "sampler": "turbo", "turbo_fit": "warm"}),
     "lap3-before": ("lap3", LAP3_BEFORE),
     "lap3-elitist": ("lap3", {"elitist": True}),
 }

@@ -76,6 +76,9 @@ def test_every_label_of_the_new_tables_parses() -> None:
                   "icem-b1-s8-p100-strict", "mppi-ar-s4-p50-strict", "lap3-paper-cp4", "random-s8"):
         bench_nav.method_options(label, "MazeS4")
     assert bench_nav.method_options("lap3-ar95-strict", "MazeS4")[3] == 0.95
+    warm = bench_nav.method_options("lap3-ar-turbowarm-strict", "MazeS4")
+    assert {"sampler": "turbo", "turbo_fit": "warm", "turbo_restart_design": 0}.items() <= \
+        warm[1].items()
 
 
 def _mg(method: str, seed: int, ret: float, task: str = "MultiRoom-N6") -> dict[str, object]:

@@ -111,6 +111,11 @@ class LaP3Config:
             (exploration continued from where the parent's plan had got to).
         parents: The leaf's best samples it breeds from.
         turbo_batch: Candidates per TuRBO Thompson-sampling batch.
+        turbo_fit: TuRBO's GP hyperparameter fit: ``"fresh"`` at every batch from TuRBO-1's
+            initial values (the reference code's), or ``"warm"`` every 20 points from the last
+            fit (about half the wall time).
+        turbo_restart_design: Points of the own design with which a TuRBO region restarts
+            after a collapse (TuRBO-1's restart; 0: at the leaf's best point, in its basin).
         persist: Keep CMA-ES runs alive across selections and rebuilds (lap3) or restart
             each selection (authors).
         popsize: CMA-ES population of persistent runs (None: the multiple of the ask's size
@@ -192,6 +197,8 @@ class LaP3Config:
     kmeans_restarts: int = 2
     sampler: str = "cmaes"
     turbo_batch: int = 5
+    turbo_fit: str = "fresh"
+    turbo_restart_design: int = 20
     categories: int | None = None
     mutation_rate: float = 2.0
     mutation_schedule: str = "fixed"
@@ -275,8 +282,9 @@ class LaP3(Optimizer):
                                         restart=c.restart, elitist=c.elitist,
                                         noise_beta=c.noise_beta, horizon=c.horizon)
         elif c.sampler == "turbo":
-            self.sampler = TuRBOSampler(sspace, srng, batch=c.turbo_batch,
-                                        max_regions=c.max_streams)
+            self.sampler = TuRBOSampler(sspace, srng, batch=c.turbo_batch, fit=c.turbo_fit,
+                                        max_regions=c.max_streams,
+                                        restart_design=c.turbo_restart_design)
         elif c.sampler == "categorical":
             assert c.categories is not None
             if flow:

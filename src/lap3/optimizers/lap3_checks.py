@@ -12,6 +12,7 @@ from lap3.latents import available_latents, is_latent_name
 from lap3.partition.tree import SPLIT_POLICIES
 from lap3.samplers.categorical import SCHEDULES
 from lap3.samplers.cmaes import RESTARTS, WARM_STARTS
+from lap3.samplers.turbo import FITS
 
 if TYPE_CHECKING:
     from lap3.optimizers.lap3 import LaP3Config
@@ -53,7 +54,9 @@ def check_lap3_config(cfg: LaP3Config) -> None:
         raise ValueError(f"ucb: expected 'sqrt' or 'log', got {cfg.ucb!r}")
     if cfg.node_value not in ("max", "mean"):
         raise ValueError(f"node_value: expected 'max' or 'mean', got {cfg.node_value!r}")
-    for name, allowed in (("sampler", SAMPLERS), ("mutation_schedule", SCHEDULES)):
+    pos_int("turbo_restart_design", 0)
+    for name, allowed in (("sampler", SAMPLERS), ("mutation_schedule", SCHEDULES),
+                          ("turbo_fit", FITS)):
         if getattr(cfg, name) not in allowed:
             raise ValueError(f"{name}: expected one of {allowed}, got {getattr(cfg, name)!r}")
     if (cfg.sampler == "categorical") != (cfg.categories is not None):

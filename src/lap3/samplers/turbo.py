@@ -12,9 +12,18 @@ falls below ``length_min`` is dropped (TuRBO's restart; the next visit starts a 
 In LaP3 (:class:`lap3.samplers.InnerSampler` protocol) a trust region belongs to the leaf where it
 started, like a persistent CMA-ES run: it is fitted on the leaf's samples plus its own
 evaluations, and after a rebuild it continues in whichever leaf holds its best sample. The GP is
-scikit-learn's (Matern 5/2 ARD plus a noise term, targets standardised); its hyperparameters are
-refitted every ``refit_every`` new points and reused in between, and each batch of ``batch``
-candidates is drawn at once and handed out across asks, so the cost per evaluation stays modest.
+scikit-learn's (Matern 5/2 ARD plus a noise term, targets standardised). With ``fit="fresh"``
+(the default) its hyperparameters are fitted at every batch from TuRBO-1's initial values, as the
+reference code does; ``fit="warm"`` refits every ``refit_every`` new points from the last fit and
+the defaults, at about half the wall time. Each batch of ``batch`` candidates is drawn at once
+and handed out across asks.
+
+A region dropped for its small side has spent its best point. When the tree selects a leaf whose
+best sample is spent, the leaf gets TuRBO-1's restart instead of a new region in the basin just
+exhausted: a region with its own scrambled-Sobol design of ``restart_design`` points over the
+whole box, whose GP sees its own points only. The restart stays tied to the spent point, so the
+leaf keeps feeding it while its best is worse than the basin's. ``restart_design=0`` restarts at
+the leaf's best point with the leaf's samples (docs/algorithm.md §6).
 
 A box is mapped to the unit cube; an unbounded space uses x0 +- 2 sigma0 as its unit box (the
 trust region may leave it).
@@ -39,7 +48,10 @@ from sklearn.gaussian_process.kernels import ConstantKernel, Kernel, Matern, Whi
 from lap3.samplers import LeafContext
 from lap3.space import FloatArray, Space
 
-_HYPER_ITERS = 15  # L-BFGS iterations per start of a hyperparameter refit
+_HYPER_ITERS = 15  # L-BFGS iterations per start of a warm hyperparameter refit
+_FRESH_ITERS = 50  # L-BFGS iterations of a fresh fit (the reference: 50 Adam steps)
+FITS = ("fresh", "warm")
+"""The GP hyperparameter fits of :class:`TuRBOSampler`."""
 
 
 def _default_kernel(d: int) -> Kernel:
@@ -48,6 +60,21 @@ def _default_kernel(d: int) -> Kernel:
     return (ConstantKernel(1.0, (0.05, 20.0))
             * Matern(length_scale=np.full(d, 0.5), length_scale_bounds=(0.005, 2.0), nu=2.5)
             + WhiteKernel(1e-3, (1e-6, 0.1)))
+
+
+def _reference_kernel(d: int) -> Kernel:
+    """TuRBO-1's GP as its authors' code sets it up: output scale 1 in [0.05, 20], ARD Matern
+    5/2 length scales 0.5 in [0.005, 2], noise 0.005 in [5e-4, 0.2]."""
+    return (ConstantKernel(1.0, (0.05, 20.0))
+            * Matern(length_scale=np.full(d, 0.5), length_scale_bounds=(0.005, 2.0), nu=2.5)
+            + WhiteKernel(5e-3, (5e-4, 0.2)))
+
+
+def _lbfgs(obj_func: Any, initial_theta: FloatArray, bounds: FloatArray) -> tuple[FloatArray, float]:
+    """One L-BFGS start from the initial hyperparameters (scikit-learn's optimiser protocol)."""
+    res = minimize(obj_func, initial_theta, method="L-BFGS-B", jac=True, bounds=bounds,
+                   options={"maxiter": _FRESH_ITERS})
+    return res.x, float(res.fun)
 
 
 class _TwoStartLBFGS:
@@ -90,6 +117,9 @@ class _Region:
     succ: int = 0
     fail: int = 0
     next_batch: int = 0
+    own_only: bool = False  # a restart: the GP sees the region's own points only
+    design_bid: int = -1  # the batch holding its restart design
+    origin: int = -1  # a restart: the store row of the spent point it restarts from
 
 
 class TuRBOSampler:
@@ -107,15 +137,21 @@ class TuRBOSampler:
         succ_tol: Improving batches before the side doubles (TuRBO: 3).
         fail_tol: Batches without improvement before it halves (None: TuRBO's
             ceil(max(4 / batch, D / batch))).
-        refit_every: New points between GP hyperparameter fits.
+        fit: ``"fresh"`` (hyperparameters fitted at every batch from TuRBO-1's initial values)
+            or ``"warm"`` (every ``refit_every`` new points, from the last fit and the defaults).
+        refit_every: New points between GP hyperparameter fits with ``fit="warm"``.
         max_regions: Trust regions kept at once (the worst dropped first).
+        restart_design: Points of a restarted region's own design (0: restart at the leaf's
+            best point).
     """
 
     def __init__(self, space: Space, rng: np.random.Generator, batch: int = 5,
                  n_candidates: int | None = None, max_points: int = 200,
                  length_init: float = 0.8, length_min: float = 0.5**7, length_max: float = 1.6,
-                 succ_tol: int = 3, fail_tol: int | None = None, refit_every: int = 20,
-                 max_regions: int = 8) -> None:
+                 succ_tol: int = 3, fail_tol: int | None = None, fit: str = "fresh",
+                 refit_every: int = 20, max_regions: int = 8, restart_design: int = 20) -> None:
+        if fit not in FITS:
+            raise ValueError(f"fit: expected one of {FITS}, got {fit!r}")
         d = space.dim
         self.space = space
         self.rng = rng
@@ -125,8 +161,10 @@ class TuRBOSampler:
         self.length_init, self.length_min, self.length_max = length_init, length_min, length_max
         self.succ_tol = int(succ_tol)
         self.fail_tol = int(fail_tol) if fail_tol else math.ceil(max(4.0 / batch, d / batch))
+        self.fit = fit
         self.refit_every = int(refit_every)
         self.max_regions = int(max_regions)
+        self.restart_design = int(restart_design)
         if space.lower is not None and space.upper is not None:
             self._lo, self._w = space.lower, space.upper - space.lower
         else:
@@ -134,6 +172,7 @@ class TuRBOSampler:
         self.regions: dict[int, _Region] = {}
         self._leaf_region: dict[tuple[int, ...], int] = {}
         self._next_id = 0
+        self._spent: set[int] = set()  # store rows: best points of dropped regions
 
     # -- protocol ------------------------------------------------------------------------------
     def on_rebuild(self) -> None:
@@ -142,17 +181,20 @@ class TuRBOSampler:
         a batch whose handed-out members are all told is then complete."""
         self._leaf_region.clear()
         for rid, region in list(self.regions.items()):
-            region.buffer.clear()
+            kept = [item for item in region.buffer if item[1] == region.design_bid]
+            region.buffer.clear()  # (a restart design is not drawn for a leaf: it stays)
+            region.buffer.extend(kept)
             for bid in [b for b, told in region.batches.items() if len(told) == region.sizes[b]]:
                 told = region.batches.pop(bid)
                 del region.sizes[bid]
                 if rid in self.regions:
-                    self._update(rid, region, *min(told))
+                    self._update(rid, region, *min(told), bid=bid)
 
     def reset(self) -> None:
         """Drop every trust region."""
         self.regions.clear()
         self._leaf_region.clear()
+        self._spent.clear()
 
     def propose(self, ctx: LeafContext, n: int) -> tuple[FloatArray, list[Any]]:
         """``n`` candidates from the leaf's trust region (drawn in batches of ``batch``)."""
@@ -180,36 +222,55 @@ class TuRBOSampler:
             x = region.asked.pop((bid, k))
             region.own[int(idx)] = (x, float(v))
             region.since_fit += 1
+            if bid == region.design_bid and v < region.best_value:  # a design point: at once
+                region.best_value, region.best_idx = float(v), int(idx)
             told = region.batches.setdefault(bid, [])
             told.append((float(v), int(idx)))
             if len(told) == region.sizes[bid] and not any(b == bid for _, b, _ in region.buffer):
                 del region.batches[bid], region.sizes[bid]
-                self._update(rid, region, *min(told))
+                self._update(rid, region, *min(told), bid=bid)
 
     # -- internals -----------------------------------------------------------------------------
     def _region_for(self, ctx: LeafContext) -> int:
         rid = self._leaf_region.get(ctx.key)
         if rid is not None and rid in self.regions:
             return rid
-        here = [r for r, reg in self.regions.items() if np.isin(reg.best_idx, ctx.indices)]
+        best = int(np.argmax(ctx.utility))
+        best_row = int(ctx.indices[best])
+        spent = bool(self.restart_design) and best_row in self._spent
+        if spent:  # the leaf's best is spent: its restart, wherever that has got to
+            here = [r for r, reg in self.regions.items() if reg.origin == best_row]
+        else:
+            here = [r for r, reg in self.regions.items() if np.isin(reg.best_idx, ctx.indices)]
         if here:
             rid = min(here, key=lambda r: (self.regions[r].best_value, r))
         else:
-            best = int(np.argmax(ctx.utility))
             rid = self._next_id
             self._next_id += 1
-            self.regions[rid] = _Region(self.length_init, float(-ctx.utility[best]),
-                                        int(ctx.indices[best]))
-            if len(self.regions) > self.max_regions:
+            if spent:
+                self.regions[rid] = _Region(self.length_init, math.inf, -1, own_only=True,
+                                            origin=best_row)
+                self._draw_design(self.regions[rid])
+            else:
+                self.regions[rid] = _Region(self.length_init, float(-ctx.utility[best]),
+                                            best_row)
+            if len(self.regions) > self.max_regions:  # the worst goes, restarts last
                 worst = max((r for r in self.regions if r != rid),
-                            key=lambda r: (self.regions[r].best_value, r))
+                            key=lambda r: (self.regions[r].origin < 0,
+                                           self.regions[r].best_value, r))
                 del self.regions[worst]
         self._leaf_region[ctx.key] = rid
         return rid
 
-    def _update(self, rid: int, region: _Region, batch_min: float, row: int) -> None:
-        """TuRBO's success / failure counters and side-length schedule, after a batch whose
-        best value ``batch_min`` was found at store row ``row``."""
+    def _update(self, rid: int, region: _Region, batch_min: float, row: int,
+                bid: int = -2) -> None:
+        """TuRBO's success / failure counters and side-length schedule, after batch ``bid``
+        whose best value ``batch_min`` was found at store row ``row`` (a restart design only
+        sets the region's best)."""
+        if bid == region.design_bid:
+            if batch_min < region.best_value:
+                region.best_value, region.best_idx = batch_min, row
+            return
         if batch_min < region.best_value - 1e-3 * abs(region.best_value):
             region.succ += 1
             region.fail = 0
@@ -225,11 +286,12 @@ class TuRBOSampler:
             region.length /= 2.0
             region.fail = 0
         if region.length < self.length_min:  # TuRBO's restart: the next visit starts afresh
+            self._spent.add(region.best_idx)
             del self.regions[rid]
             self._leaf_region = {k: r for k, r in self._leaf_region.items() if r != rid}
 
     def _training_data(self, region: _Region, ctx: LeafContext) -> tuple[FloatArray, FloatArray]:
-        data: dict[int, tuple[FloatArray, float]] = {
+        data: dict[int, tuple[FloatArray, float]] = {} if region.own_only else {
             int(i): (ctx.X[j], float(-ctx.utility[j])) for j, i in enumerate(ctx.indices)}
         data.update(region.own)
         U = (np.array([x for x, _ in data.values()]) - self._lo) / self._w
@@ -242,6 +304,13 @@ class TuRBOSampler:
 
     def _fit(self, region: _Region, U: FloatArray, y: FloatArray) -> GaussianProcessRegressor:
         d = U.shape[1]
+        if self.fit == "fresh":
+            gp = GaussianProcessRegressor(kernel=_reference_kernel(d), normalize_y=True,
+                                          optimizer=_lbfgs)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", ConvergenceWarning)
+                gp.fit(U, y)
+            return gp
         refit = region.kernel is None or region.since_fit >= self.refit_every
         default = _default_kernel(d)
         kernel = region.kernel if region.kernel is not None else default
@@ -296,6 +365,19 @@ class TuRBOSampler:
         region.next_batch += 1
         X = self.space.clip(self._lo + cand[pick] * self._w)
         for k, x in enumerate(X):
+            region.buffer.append((x, bid, k))
+
+    def _draw_design(self, region: _Region) -> None:
+        """A restart's own design: ``restart_design`` scrambled-Sobol points in the unit box
+        (TuRBO-1's restart)."""
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # Sobol balance warning for n != 2^k
+            sob = qmc.Sobol(self.space.dim, scramble=True, seed=self.rng).random(
+                self.restart_design)
+        bid = region.next_batch
+        region.next_batch += 1
+        region.design_bid = bid
+        for k, x in enumerate(self.space.clip(self._lo + sob * self._w)):
             region.buffer.append((x, bid, k))
 
     def _thompson(self, gp: GaussianProcessRegressor, cand: FloatArray, b: int) -> NDArray[np.intp]:
