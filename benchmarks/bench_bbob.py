@@ -148,10 +148,13 @@ def run_optuna(f: Counted, dim: int, seed: int) -> None:
 
 
 def variant_options(options: dict[str, Any], dim: int) -> dict[str, Any]:
-    """A ``--variant``'s LaP3 options at dimension ``dim`` (``stall_per_dim``: stall = k D)."""
+    """A ``--variant``'s LaP3 options at dimension ``dim`` (``stall_per_dim``: stall = k D;
+    ``popsize_mult``: CMA-ES population k (4 + floor(3 ln D)), pycma's default times k)."""
     out = dict(options)
     if "stall_per_dim" in out:
         out["stall"] = int(out.pop("stall_per_dim") * dim)
+    if "popsize_mult" in out:
+        out["popsize"] = int(round(out.pop("popsize_mult") * (4 + int(3 * math.log(dim)))))
     return out
 
 
@@ -291,7 +294,8 @@ def main() -> None:
     ap.add_argument("--report", action="store_true", help="report the stored runs only")
     ap.add_argument("--variant", action="append", default=[], metavar="NAME=JSON",
                     help="an extra LaP3 label and its options, e.g. 'lap3-cp0={\"cp\": 0}' "
-                         "(repeatable; \"stall_per_dim\": k sets stall = k D)")
+                         "(repeatable; \"stall_per_dim\": k sets stall = k D, "
+                         "\"popsize_mult\": k the CMA-ES population to k times pycma's)")
     args = ap.parse_args()
     try:
         fids, dims, insts = (_int_list(args.functions), _int_list(args.dims),

@@ -95,3 +95,7 @@ def test_variant_runs_lap3_with_its_options_and_records_them() -> None:
     assert r["regret"] != bench_bbob.one(15, 3, 1, "lap3", 60)["regret"]  # the defaults moved
     assert bench_bbob.variant_options({"stall_per_dim": 10, "cp": 0.0}, 20) == {"stall": 200,
                                                                                "cp": 0.0}
+    # pycma's default population 4 + floor(3 ln D): 10 at D = 10, 15 at D = 40
+    assert bench_bbob.variant_options({"popsize_mult": 2}, 10) == {"popsize": 20}
+    assert bench_bbob.variant_options({"popsize_mult": 2, "elitist": True}, 40) == {
+        "popsize": 30, "elitist": True}
