@@ -14,6 +14,10 @@ LAP3_BEFORE: dict[str, Any] = {"n_init": 50, "cp": 0.001, "first_from_prior": Fa
 """lap3.minimize's LaP3 defaults until 2026-12-24, written out: the ``lap3-before`` label of the
 black-box benchmarks (their ``lap3`` records before then carry that label)."""
 
+TURBO_BEFORE: dict[str, Any] = {"sampler": "turbo", "turbo_fit": "warm", "turbo_restart_design": 0}
+"""LaP3's TuRBO inner solver as it was until 2026-12-24 (warm GP refits, restarts at the leaf's
+best point): the ``lap3-turbo-warm`` / ``-turbowarm`` labels and their records."""
+
 
 def load_rows(out: Path) -> list[dict[str, Any]]:
     """The trial records already stored in ``out`` (none if it does not exist)."""

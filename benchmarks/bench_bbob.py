@@ -150,11 +150,13 @@ def run_optuna(f: Counted, dim: int, seed: int) -> None:
 def variant_options(options: dict[str, Any], dim: int) -> dict[str, Any]:
     """A ``--variant``'s LaP3 options at dimension ``dim`` (``stall_per_dim``: stall = k D;
     ``popsize_mult``: CMA-ES population k (4 + floor(3 ln D)), pycma's default times k)."""
+    from lap3.samplers.cmaes import batch_popsize
+
     out = dict(options)
     if "stall_per_dim" in out:
         out["stall"] = int(out.pop("stall_per_dim") * dim)
-    if "popsize_mult" in out:
-        out["popsize"] = int(round(out.pop("popsize_mult") * (4 + int(3 * math.log(dim)))))
+    if "popsize_mult" in out:  # one candidate per ask: batch_popsize is pycma's default
+        out["popsize"] = int(round(out.pop("popsize_mult") * batch_popsize(dim, 1)))
     return out
 
 

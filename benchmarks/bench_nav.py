@@ -22,7 +22,7 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import numpy as np  # noqa: E402
 
-from _trials import episode_row, load_rows, part_timer, run_missing  # noqa: E402
+from _trials import TURBO_BEFORE, episode_row, load_rows, part_timer, run_missing  # noqa: E402
 
 PAPER = {  # table 5 (success %, 256 trials)
     "lap3-paper": (57.0, 89.1, 45.3), "cem": (25.0, 69.9, 0.4), "cmaes": (23.8, 79.7, 1.2),
@@ -123,7 +123,7 @@ def method_options(label: str, task: str) -> tuple[str, dict[str, Any], str, flo
             elif m == "turbo":  # table 21: TuRBO as the inner solver
                 opts["sampler"] = "turbo"
             elif m == "turbowarm":  # TuRBO as it was until 2026-12-24
-                opts.update(sampler="turbo", turbo_fit="warm", turbo_restart_design=0)
+                opts.update(TURBO_BEFORE)
             elif m.startswith("i") and m[1:].isdigit():
                 opts["n_init"] = int(m[1:])
             elif m.startswith("r") and m[1:].isdigit():

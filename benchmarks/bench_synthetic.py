@@ -12,7 +12,8 @@ where it stopped (``--out``). Time it on an otherwise idle machine.
     python benchmarks/bench_synthetic.py --cases ackley-20 --methods lap3,cmaes --seeds 3
 
 Labels beyond the registered methods: ``lap3-turbo`` (the TuRBO inner solver on the tree settings
-it was measured with), ``lap3-before`` (the black-box defaults until 2026-12-24) and
+it was measured with; ``-warm``: TuRBO as it was until 2026-12-24, ``-fit``: its fresh GP fit
+without the restart designs), ``lap3-before`` (the black-box defaults until 2026-12-24) and
 ``lap3-elitist`` (the default with ``elitist=True``).
 """
 
@@ -31,7 +32,7 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import numpy as np  # noqa: E402
 
-from _trials import LAP3_BEFORE  # noqa: E402
+from _trials import LAP3_BEFORE, TURBO_BEFORE  # noqa: E402
 
 CASES = {  # name: (function, dim, budget, paper LaP3 value from table 4)
     "ackley-20": ("ackley", 20, 1000, 0.49),
@@ -44,10 +45,8 @@ LABELS: dict[str, tuple[str, dict[str, Any]]] = {  # extra labels: (method, opti
     # the paper's inner solver in 20-D (table 4), on the tree settings it was measured with
     "lap3-turbo": ("lap3", {**LAP3_BEFORE, "sampler": "turbo"}),
     # TuRBO as it was until 2026-12-24: warm GP refits every 20 points, restarts at the best point
-    "lap3-turbo-warm": ("lap3", {**LAP3_BEFORE, "sampler": "turbo", "turbo_fit": "warm",
-                                 "turbo_restart_design": 0}),
+    "lap3-turbo-warm": ("lap3", {**LAP3_BEFORE, **TURBO_BEFORE}),
     "lap3-turbo-fit": ("lap3", {**LAP3_BEFORE, "sampler": "turbo", "turbo_restart_design": 0}),
-    "lap3-turbo-restart": ("lap3", {**LAP3_BEFORE, "sampler": "turbo", "turbo_fit": "warm"}),
     "lap3-before": ("lap3", LAP3_BEFORE),
     "lap3-elitist": ("lap3", {"elitist": True}),
 }

@@ -54,36 +54,28 @@ FITS = ("fresh", "warm")
 """The GP hyperparameter fits of :class:`TuRBOSampler`."""
 
 
-def _default_kernel(d: int) -> Kernel:
-    """TuRBO's GP: output scale in [0.05, 20], ARD Matern 5/2 length scales in [0.005, 2] (unit
-    cube), noise in [1e-6, 0.1] (standardised targets)."""
+def _default_kernel(d: int, noise: float = 1e-3,
+                    noise_bounds: tuple[float, float] = (1e-6, 0.1)) -> Kernel:
+    """TuRBO's GP: output scale 1 in [0.05, 20], ARD Matern 5/2 length scales 0.5 in [0.005, 2]
+    (unit cube), noise in ``noise_bounds`` (standardised targets). TuRBO-1's authors' code sets
+    the noise to 0.005 in [5e-4, 0.2] (:data:`_REFERENCE_NOISE`)."""
     return (ConstantKernel(1.0, (0.05, 20.0))
             * Matern(length_scale=np.full(d, 0.5), length_scale_bounds=(0.005, 2.0), nu=2.5)
-            + WhiteKernel(1e-3, (1e-6, 0.1)))
+            + WhiteKernel(noise, noise_bounds))
 
 
-def _reference_kernel(d: int) -> Kernel:
-    """TuRBO-1's GP as its authors' code sets it up: output scale 1 in [0.05, 20], ARD Matern
-    5/2 length scales 0.5 in [0.005, 2], noise 0.005 in [5e-4, 0.2]."""
-    return (ConstantKernel(1.0, (0.05, 20.0))
-            * Matern(length_scale=np.full(d, 0.5), length_scale_bounds=(0.005, 2.0), nu=2.5)
-            + WhiteKernel(5e-3, (5e-4, 0.2)))
-
-
-def _lbfgs(obj_func: Any, initial_theta: FloatArray, bounds: FloatArray) -> tuple[FloatArray, float]:
-    """One L-BFGS start from the initial hyperparameters (scikit-learn's optimiser protocol)."""
-    res = minimize(obj_func, initial_theta, method="L-BFGS-B", jac=True, bounds=bounds,
-                   options={"maxiter": _FRESH_ITERS})
-    return res.x, float(res.fun)
+_REFERENCE_NOISE: tuple[float, tuple[float, float]] = (5e-3, (5e-4, 0.2))
 
 
 class _TwoStartLBFGS:
-    """scikit-learn's GP optimiser protocol: a few L-BFGS iterations from the previous
+    """scikit-learn's GP optimiser protocol: ``iters`` L-BFGS iterations from the previous
     hyperparameters and from the defaults, keeping the better marginal likelihood (a warm start
-    alone can stay stuck in the degenerate all-short-length-scale mode)."""
+    alone can stay stuck in the degenerate all-short-length-scale mode). Started at the
+    defaults themselves, it is one start."""
 
-    def __init__(self, default_theta: FloatArray) -> None:
+    def __init__(self, default_theta: FloatArray, iters: int = _HYPER_ITERS) -> None:
         self.default_theta = default_theta
+        self.iters = int(iters)
 
     def __call__(self, obj_func: Any, initial_theta: FloatArray,
                  bounds: FloatArray) -> tuple[FloatArray, float]:
@@ -93,7 +85,7 @@ class _TwoStartLBFGS:
             starts.append(self.default_theta)
         for th in starts:
             res = minimize(obj_func, th, method="L-BFGS-B", jac=True, bounds=bounds,
-                           options={"maxiter": _HYPER_ITERS})
+                           options={"maxiter": self.iters})
             if best is None or float(res.fun) < best[1]:
                 best = (res.x, float(res.fun))
         assert best is not None
@@ -117,9 +109,17 @@ class _Region:
     succ: int = 0
     fail: int = 0
     next_batch: int = 0
-    own_only: bool = False  # a restart: the GP sees the region's own points only
-    design_bid: int = -1  # the batch holding its restart design
     origin: int = -1  # a restart: the store row of the spent point it restarts from
+
+    @property
+    def own_only(self) -> bool:
+        """A restart's GP sees the region's own points only."""
+        return self.origin >= 0
+
+    @property
+    def design_bid(self) -> int:
+        """The batch holding a restart's design (its first; -1: no design)."""
+        return 0 if self.origin >= 0 else -1
 
 
 class TuRBOSampler:
@@ -181,9 +181,8 @@ class TuRBOSampler:
         a batch whose handed-out members are all told is then complete."""
         self._leaf_region.clear()
         for rid, region in list(self.regions.items()):
-            kept = [item for item in region.buffer if item[1] == region.design_bid]
-            region.buffer.clear()  # (a restart design is not drawn for a leaf: it stays)
-            region.buffer.extend(kept)
+            # a restart design is not drawn for a leaf: it stays
+            region.buffer = deque(it for it in region.buffer if it[1] == region.design_bid)
             for bid in [b for b, told in region.batches.items() if len(told) == region.sizes[b]]:
                 told = region.batches.pop(bid)
                 del region.sizes[bid]
@@ -248,8 +247,7 @@ class TuRBOSampler:
             rid = self._next_id
             self._next_id += 1
             if spent:
-                self.regions[rid] = _Region(self.length_init, math.inf, -1, own_only=True,
-                                            origin=best_row)
+                self.regions[rid] = _Region(self.length_init, math.inf, -1, origin=best_row)
                 self._draw_design(self.regions[rid])
             else:
                 self.regions[rid] = _Region(self.length_init, float(-ctx.utility[best]),
@@ -265,11 +263,9 @@ class TuRBOSampler:
     def _update(self, rid: int, region: _Region, batch_min: float, row: int,
                 bid: int = -2) -> None:
         """TuRBO's success / failure counters and side-length schedule, after batch ``bid``
-        whose best value ``batch_min`` was found at store row ``row`` (a restart design only
-        sets the region's best)."""
+        whose best value ``batch_min`` was found at store row ``row`` (a restart design is no
+        batch of the schedule: :meth:`observe` has set the region's best from it)."""
         if bid == region.design_bid:
-            if batch_min < region.best_value:
-                region.best_value, region.best_idx = batch_min, row
             return
         if batch_min < region.best_value - 1e-3 * abs(region.best_value):
             region.succ += 1
@@ -304,18 +300,16 @@ class TuRBOSampler:
 
     def _fit(self, region: _Region, U: FloatArray, y: FloatArray) -> GaussianProcessRegressor:
         d = U.shape[1]
-        if self.fit == "fresh":
-            gp = GaussianProcessRegressor(kernel=_reference_kernel(d), normalize_y=True,
-                                          optimizer=_lbfgs)
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", ConvergenceWarning)
-                gp.fit(U, y)
-            return gp
-        refit = region.kernel is None or region.since_fit >= self.refit_every
-        default = _default_kernel(d)
-        kernel = region.kernel if region.kernel is not None else default
-        gp = GaussianProcessRegressor(kernel=kernel, normalize_y=True,
-                                      optimizer=_TwoStartLBFGS(default.theta) if refit else None)
+        if self.fit == "fresh":  # every batch, from the reference's initial values alone
+            kernel = _default_kernel(d, *_REFERENCE_NOISE)
+            refit = False
+            optimizer: _TwoStartLBFGS | None = _TwoStartLBFGS(kernel.theta, _FRESH_ITERS)
+        else:
+            refit = region.kernel is None or region.since_fit >= self.refit_every
+            default = _default_kernel(d)
+            kernel = region.kernel if region.kernel is not None else default
+            optimizer = _TwoStartLBFGS(default.theta) if refit else None
+        gp = GaussianProcessRegressor(kernel=kernel, normalize_y=True, optimizer=optimizer)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ConvergenceWarning)
             gp.fit(U, y)
@@ -374,9 +368,9 @@ class TuRBOSampler:
             warnings.simplefilter("ignore")  # Sobol balance warning for n != 2^k
             sob = qmc.Sobol(self.space.dim, scramble=True, seed=self.rng).random(
                 self.restart_design)
-        bid = region.next_batch
+        bid = region.next_batch  # a restart's first batch: its design_bid
+        assert bid == region.design_bid
         region.next_batch += 1
-        region.design_bid = bid
         for k, x in enumerate(self.space.clip(self._lo + sob * self._w)):
             region.buffer.append((x, bid, k))
 
