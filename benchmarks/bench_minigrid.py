@@ -40,6 +40,8 @@ the raw frames instead of the CNN), ``-state`` (on the state latent,
 plans, docs/algorithm.md §6), ``-leng`` its Lengler schedule and ``-suf<percent>`` its suffix
 redraws, ``-i<n>`` the initial prior samples,
 ``-std`` lap3's standardised split (the authors' is raw) and ``-vw<w>`` its value weight;
+``-nov<w>`` a novelty bonus of weight w in the tree's utilities and ``-novk<k>`` its neighbours
+(:mod:`lap3.partition.novelty`);
 ``-s<sigma>`` sets CEM/CMA-ES's sigma, ``-b<beta>`` iCEM's noise colour; ``-ar`` (any
 method) searches AR(1)-correlated logit
 coordinates (rho = AR_RHO, :class:`lap3.planning.action_noise.AR1Actions`)."""
@@ -89,6 +91,10 @@ def method_options(label: str) -> tuple[str, dict[str, Any], str, float, int]:
             opts["standardize"] = True
         elif base == "lap3" and m.startswith("vw") and m[2:].replace(".", "").isdigit():
             opts["value_weight"] = float(m[2:])
+        elif base == "lap3" and m.startswith("novk") and m[4:].isdigit():  # -novk10: neighbours
+            opts["novelty_k"] = int(m[4:])
+        elif base == "lap3" and m.startswith("nov") and m[3:].replace(".", "").isdigit():
+            opts["novelty"] = float(m[3:])  # -nov0.3: novelty bonus weight
         elif base == "lap3" and m.startswith("i") and m[1:].isdigit():  # -i200: n_init 200
             opts["n_init"] = int(m[1:])
         elif base == "lap3" and m == "leng":

@@ -47,7 +47,8 @@ B.5; with ``-L<n>``); ``-nogrow``, ``-recomb``, ``-stdsplit``, ``-ge20``, ``-bat
 ``-strict`` counts a goal only with no wall between agent and goal (any method); ``-b<beta>``
 sets the noise colour of iCEM's samples and of LaP3's initial design and warm starts, ``-p<n>``
 the population of CEM, iCEM and MPPI, ``-ar<digits>`` the correlation (``-ar95``: rho 0.95), and
-``-i<n>`` and ``-r<n>`` LaP3's initial samples and evaluations between rebuilds, ``-turbo`` its
+``-i<n>`` and ``-r<n>`` LaP3's initial samples and evaluations between rebuilds, ``-nov<w>`` its
+novelty bonus (:mod:`lap3.partition.novelty`), ``-turbo`` its
 TuRBO inner solver (table 21; ``-turbowarm``: TuRBO as it was until 2026-12-24, warm GP refits
 and restarts at the leaf's best point). ``random`` is
 the authors' random shooting (actions from N(0, 1)), ``random-s8`` the same from N(0, 8^2)."""
@@ -126,6 +127,8 @@ def method_options(label: str, task: str) -> tuple[str, dict[str, Any], str, flo
                 opts.update(TURBO_BEFORE)
             elif m.startswith("i") and m[1:].isdigit():
                 opts["n_init"] = int(m[1:])
+            elif m.startswith("nov") and m[3:].replace(".", "").isdigit():
+                opts["novelty"] = float(m[3:])  # the novelty bonus (lap3.partition.novelty)
             elif m.startswith("r") and m[1:].isdigit():
                 opts["repartition_every"] = int(m[1:])
             elif not _generic(m):

@@ -29,6 +29,7 @@ from lap3.base import IntArray, Optimizer
 from lap3.latents import LatentMap, make_latent
 from lap3.latents.realnvp import RealNVP
 from lap3.optimizers.lap3_checks import check_lap3_config
+from lap3.partition.novelty import novelty_utility
 from lap3.partition.split import SplitConfig
 from lap3.partition.tree import Node, PartitionTree
 from lap3.partition.ucb import select_leaf
@@ -162,6 +163,10 @@ class LaP3Config:
         tree_max_samples: Build the tree on at most this many samples: the best half of them
             and a random draw from the rest (all samples while the count is below it; the
             authors' budgets never exceed it). Keeps rebuilds cheap at large budgets.
+        novelty: Weight w of the novelty bonus in the tree's utilities: u + w (max u - min u)
+            times each sample's normalised distance to its ``novelty_k`` nearest latents
+            (:mod:`lap3.partition.novelty`; 0: none, the paper's).
+        novelty_k: Neighbours of that distance.
         noise_beta: Colour exponent of the Gaussian draws of the initial design (unbounded
             spaces) and of the fresh warm starts, along the time axis of a flattened
             (``horizon``, D / ``horizon``) sequence: iCEM's coloured noise inside the selected
@@ -225,6 +230,8 @@ class LaP3Config:
     split_policy: str = "breadth"
     batch: str = "leaf"
     tree_max_samples: int = 2000
+    novelty: float = 0.0
+    novelty_k: int = 10
     noise_beta: float = 0.0
     horizon: int | None = None
     sampling_latent: str = "none"
@@ -350,7 +357,8 @@ class LaP3(Optimizer):
         latent = make_latent(c.latent, F is not None, latent_dim=c.latent_dim)
         latent.fit(X, F)
         Z = np.asarray(latent.transform(X, F), dtype=float)
-        self.tree = PartitionTree(Z, -values[rows], c.leaf_size, self._split,
+        util = novelty_utility(-values[rows], Z, c.novelty, c.novelty_k)
+        self.tree = PartitionTree(Z, util, c.leaf_size, self._split,
                                   self._entropy, self._epoch, c.max_depth,
                                   max_leaves=c.max_leaves, split_policy=c.split_policy,
                                   dim=self.dim)

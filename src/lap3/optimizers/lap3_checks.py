@@ -34,11 +34,11 @@ def check_lap3_config(cfg: LaP3Config) -> None:
                       ("max_depth", 1),
                       ("kmeans_restarts", 1), ("tree_max_samples", 16),
                       ("flow_layers", 1), ("flow_hidden", 1), ("flow_steps", 0),
-                      ("flow_max_samples", 2)):
+                      ("flow_max_samples", 2), ("novelty_k", 1)):
         pos_int(name, low)
     if cfg.stall is not None:  # None: 10 D (STALL_PER_DIM)
         pos_int("stall", 0)
-    for name in ("cp", "repartition_growth", "sigma_min", "value_weight"):
+    for name in ("cp", "repartition_growth", "sigma_min", "value_weight", "novelty"):
         v = getattr(cfg, name)
         if not (isinstance(v, int | float) and np.isfinite(v) and v >= 0):
             raise ValueError(f"{name}: expected a finite number >= 0, got {v!r}")
