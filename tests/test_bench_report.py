@@ -111,13 +111,13 @@ def test_minigrid_target_counts_a_tie_without_spread_as_no_lead() -> None:
 
 
 def test_the_minigrid_table_label_is_the_recommended_preset() -> None:
-    """The §2 rows (label lap3-cat-state-suf25-batch20-norm) measure what preset='recommended' runs
-    (README, "Measured: MiniGrid"); equal trials were also checked by re-running four of them."""
+    """The §2 rows (label lap3-cat-state-suf25-batch20-norm-nov2) measure what preset='recommended'
+    runs (README, "Measured: MiniGrid"); equal trials were also checked by re-running four of them."""
     import bench_minigrid
     from lap3.optimizers.presets import preset
     from lap3.planning.episode import PLAN_BATCH
 
-    method, opts, latent, rho, batch = bench_minigrid.method_options("lap3-cat-state-suf25-batch20-norm")
+    method, opts, latent, rho, batch = bench_minigrid.method_options("lap3-cat-state-suf25-batch20-norm-nov2")
     rec = preset("recommended", "lap3", "minigrid", "KeyCorridorS3R4")
     assert (method, opts, rho) == ("lap3", rec.method, 0.0)
     assert {"latent": latent} == rec.task and batch == PLAN_BATCH and "batch_size" not in rec.planner

@@ -75,14 +75,16 @@ COMPILER_LAP3: dict[str, Any] = dict(n_init=5, repartition_every=10, cp=1.0)
 every 10 evaluations (the paper does not say; with 50 it would never rebuild) and Cp chosen on
 the held-out program (docs/tasks.md §10; the returns are fractions of the -O0 count)."""
 
-RECOMMENDED_MINIGRID_LAP3: dict[str, Any] = dict(normalize=True, cp=0.5, sampler="categorical", suffix=0.25)
+RECOMMENDED_MINIGRID_LAP3: dict[str, Any] = dict(normalize=True, cp=0.5, sampler="categorical", suffix=0.25,
+                                                 novelty=2.0)
 """lap3's LaP3 on the MiniGrid tasks, on top of the paper's (:data:`PAPER_LAP3`, 20 candidates per
 ask): values normalised by their range with Cp 0.5, and the categorical inner sampler breeding
 argmax plans, a quarter of them continuations of a prefix of the leaf's best; the partition on
-the state latent (``latent="state"``, :mod:`lap3.latents.grid_state`). Chosen on environment
-seeds 1000-1015 and measured on seeds 0-63 (README, "Measured: MiniGrid"). lap3's standardised
-split was measured worse here (KeyCorridorS3R4: -1.1 +- 0.4 in return on the tuning seeds), so
-the authors' raw split stays."""
+the state latent (``latent="state"``, :mod:`lap3.latents.grid_state`); and a novelty bonus of
+weight 2 in the tree's utilities (:mod:`lap3.partition.novelty`), so rollouts with rare latents
+(the key taken) are selected and bred. Chosen on environment seeds 1000-1015 and measured on
+seeds 0-63 (README, "Measured: MiniGrid"). lap3's standardised split was measured worse here
+(KeyCorridorS3R4: -1.1 +- 0.4 in return on the tuning seeds), so the authors' raw split stays."""
 
 MOLECULE_CP = 0.5
 """The paper's Cp on the molecule tasks (appendix H.3)."""
