@@ -34,8 +34,10 @@ PAPER = {  # table 5 (success %, 256 trials)
 }
 TASKS = ("MazeS3", "FourRooms", "SelectObj")
 METHODS = ("lap3", "lap3-paper", "cem", "cmaes", "random", "random-s8", "lamcts", "voot", "randdoot")
-"""Labels: a registered method with its navigation preset; ``lap3`` is the recommended preset,
-``lap3-paper`` the authors'. Suffixes: ``-ar`` searches AR(1)-correlated action coordinates
+"""Labels: a registered method with its navigation preset; ``lap3`` is the recommended preset's
+optimiser options without the novelty bonus (the preset until 2026-12-24, which the older records
+measured; ``lap3-ar-strict-nov2`` is the recommended preset now), ``lap3-paper`` the authors'.
+Suffixes: ``-ar`` searches AR(1)-correlated action coordinates
 (rho = AR_RHO, :class:`lap3.planning.action_noise.AR1Actions`), ``-s<sigma>`` sets CEM/CMA-ES's sigma,
 ``-pos`` partitions on the agent's positions instead of the CNN; ``-mean``, ``-nolatent``,
 ``-notree``, ``-noucb`` are LaP3's ablations of table 7, ``-cp<c>`` sets Cp (table 11),
@@ -92,7 +94,7 @@ def method_options(label: str, task: str) -> tuple[str, dict[str, Any], str, flo
     if base == "lap3":
         paper = "paper" in mods
         p = preset("paper" if paper else "recommended", "lap3", "nav", task)
-        opts = p.method
+        opts = {**p.method, "novelty": 0.0}  # the preset until 2026-12-24; -nov2: the preset now
         latent = "positions" if "pos" in mods else p.task.get("latent", "cnn")
         batch = int(p.planner.get("batch_size", BATCH))
         for m in mods:  # table 7's ablations, table 11's Cp, the authors' code choices

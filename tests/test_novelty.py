@@ -89,5 +89,5 @@ def test_benchmark_labels_set_the_novelty_options() -> None:
     _, opts, *_ = bench_minigrid.method_options("lap3-cat-state-nov0.3-novk30")
     assert (opts["novelty"], opts["novelty_k"]) == (0.3, 30)
     _, opts, *_ = bench_nav.method_options("lap3-ar-strict-nov0.5", "MazeS4")
-    assert opts["novelty"] == 0.5 and "novelty" not in bench_nav.method_options(
-        "lap3-ar-strict", "MazeS4")[1]
+    assert opts["novelty"] == 0.5
+    assert bench_nav.method_options("lap3-ar-strict", "MazeS4")[1]["novelty"] == 0.0

@@ -111,6 +111,10 @@ were measured worse on navigation: in 432-500 dimensions with 2000 rollouts a ru
 hardly shrinks, while the warm start refines around a leaf's best samples (16 seeds, CNN latent:
 FourRooms 0 % with persist against 62.5 % without)."""
 
+NAV_NOVELTY: dict[str, Any] = {"novelty": 2.0}
+"""On the navigation tasks the recommended preset adds the novelty bonus (weight 2, 10 neighbours
+in the CNN latent; :mod:`lap3.partition.novelty`), chosen on environment seeds 100-131 (README,
+"Measured: navigation against tuned iCEM and MPPI"). Not for PETS navigation: unmeasured there."""
 
 RECOMMENDED_CONTROL_LAP3: dict[str, Any] = {**RECOMMENDED_PLANNING_LAP3, "sigma_min": 0.0,
                                              "persist": True}
@@ -171,12 +175,13 @@ def lap3_options(name: str, family: str = "synthetic", task: str | None = None) 
     """
     check_preset(name)
     _check_family(family)
-    if family == "pets-nav":  # planning in a learned model of a navigation task: as navigation
+    learned = family == "pets-nav"
+    if learned:  # planning in a learned model of a navigation task: as navigation
         family, task = "nav", (task or "").removeprefix("pets-")
     if family == "synthetic":
         return {**PAPER_LAP3, "cp": 1.0} if name == "paper" else {}
-    if name == "recommended" and family == "nav":
-        return {**RECOMMENDED_PLANNING_LAP3, "latent": "features"}
+    if name == "recommended" and family == "nav":  # the novelty bonus is measured on the simulator
+        return {**RECOMMENDED_PLANNING_LAP3, "latent": "features", **({} if learned else NAV_NOVELTY)}
     if name == "recommended" and family == "minigrid":
         return {**PAPER_LAP3, "latent": "features", **RECOMMENDED_MINIGRID_LAP3}
     if name == "recommended" and family in ("control", "pets"):
