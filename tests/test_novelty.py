@@ -71,6 +71,11 @@ def test_lap3_builds_its_tree_on_the_bonus_and_returns_the_true_best() -> None:
     np.testing.assert_allclose(opt.tree.utility, expect)
     assert opt.tree.utility[0] == pytest.approx(u[0] + 0.5 * np.ptp(u))
     assert opt.best_value == values.min()  # the bonus never enters the result
+    regions = opt.diagnostics()  # per-leaf values are the objective's, not the bonus's
+    rows = np.concatenate([r["rows"] for r in regions])
+    assert sorted(rows.tolist()) == list(range(30))
+    for r in regions:
+        assert r["best_value"] == values[r["rows"]].min()
 
 
 @pytest.mark.parametrize("field,value,msg", [("novelty", -0.1, "novelty: expected a finite"),

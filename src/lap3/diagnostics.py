@@ -78,12 +78,12 @@ def region_diagnostics(opt: Any, *, z_k: float = 0.5, c_values: Sequence[float] 
     if not all(np.isfinite(c) and c > 0 for c in cs):
         raise ValueError(f"c_values: expected finite numbers > 0, got {c_values!r}")
     X_all = np.asarray(opt.store.X, dtype=float)
+    values = np.asarray(opt.store.clean_values(), dtype=float)  # not the tree's (novelty) bonus
     out: list[dict[str, Any]] = []
-    tree = view.tree
     for leaf in view.leaves(expand):
         idx = leaf.indices
         rows = np.array(view.leaf_rows(leaf), dtype=np.intp)
-        vals = -np.asarray(tree.utility[idx], dtype=float)
+        vals = values[rows]
         gaps = sorted_gaps(vals)
         out.append({
             "path": tuple(leaf.path),
