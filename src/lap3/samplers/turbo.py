@@ -260,8 +260,7 @@ class TuRBOSampler:
         self._leaf_region[ctx.key] = rid
         return rid
 
-    def _update(self, rid: int, region: _Region, batch_min: float, row: int,
-                bid: int = -2) -> None:
+    def _update(self, rid: int, region: _Region, batch_min: float, row: int, bid: int) -> None:
         """TuRBO's success / failure counters and side-length schedule, after batch ``bid``
         whose best value ``batch_min`` was found at store row ``row`` (a restart design is no
         batch of the schedule: :meth:`observe` has set the region's best from it)."""
