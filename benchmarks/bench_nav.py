@@ -35,8 +35,10 @@ PAPER = {  # table 5 (success %, 256 trials)
 TASKS = ("MazeS3", "FourRooms", "SelectObj")
 METHODS = ("lap3", "lap3-paper", "cem", "cmaes", "random", "random-s8", "lamcts", "voot", "randdoot")
 """Labels: a registered method with its navigation preset; ``lap3`` is the recommended preset's
-optimiser options without the novelty bonus (the preset until 2026-12-24, which the older records
-measured; ``lap3-ar-strict-nov2`` is the recommended preset now), ``lap3-paper`` the authors'.
+optimiser options without the novelty bonus and with 50 initial samples and rebuilds every 50
+evaluations (the preset until 2026-12-24, which the older records measured; the recommended
+preset now is ``lap3-ar-strict-nov4`` from 500 rollouts on and ``lap3-ar-i20-r20-strict-nov4`` at
+200, :func:`lap3.optimizers.presets.nav_schedule`), ``lap3-paper`` the authors'.
 Suffixes: ``-ar`` searches AR(1)-correlated action coordinates
 (rho = AR_RHO, :class:`lap3.planning.action_noise.AR1Actions`), ``-s<sigma>`` sets CEM/CMA-ES's sigma,
 ``-pos`` partitions on the agent's positions instead of the CNN; ``-mean``, ``-nolatent``,
@@ -94,7 +96,7 @@ def method_options(label: str, task: str) -> tuple[str, dict[str, Any], str, flo
     if base == "lap3":
         paper = "paper" in mods
         p = preset("paper" if paper else "recommended", "lap3", "nav", task)
-        opts = {**p.method, "novelty": 0.0}  # the preset until 2026-12-24; -nov2: the preset now
+        opts = {**p.method, "novelty": 0.0}  # the preset until 2026-12-24 (no budget: 50 initial)
         latent = "positions" if "pos" in mods else p.task.get("latent", "cnn")
         batch = int(p.planner.get("batch_size", BATCH))
         for m in mods:  # table 7's ablations, table 11's Cp, the authors' code choices

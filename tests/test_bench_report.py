@@ -71,18 +71,21 @@ def test_a_mistyped_label_is_refused_not_run_under_a_new_name(label: str) -> Non
         bench_nav.method_options(label, "MazeS4")
 
 
-def test_the_navigation_label_with_the_novelty_bonus_is_the_recommended_preset() -> None:
-    """``lap3-ar-strict-nov2`` runs what preset='recommended' runs on navigation; ``lap3-ar-strict``
-    keeps measuring the preset before its novelty bonus (the older records)."""
+@pytest.mark.parametrize(("label", "budget"), [("lap3-ar-strict-nov4", 2000), ("lap3-ar-strict-nov4", 500),
+                                             ("lap3-ar-i20-r20-strict-nov4", 200)])
+def test_the_navigation_label_with_the_novelty_bonus_is_the_recommended_preset(label: str,
+                                                                             budget: int) -> None:
+    """The §1 rows' labels run what preset='recommended' runs on navigation at their budget;
+    ``lap3-ar-strict`` keeps measuring the preset before its novelty bonus (the older records)."""
     from lap3.optimizers.presets import preset
 
-    rec = preset("recommended", "lap3", "nav", "MazeS4")
-    method, opts, latent, rho, batch, task_opts = bench_nav.method_options("lap3-ar-strict-nov2",
-                                                                           "MazeS4")
+    rec = preset("recommended", "lap3", "nav", "MazeS4", budget)
+    method, opts, latent, rho, batch, task_opts = bench_nav.method_options(label, "MazeS4")
     assert (method, opts, rho, task_opts) == ("lap3", rec.method, rec.planner["action_corr"], rec.task)
-    assert latent == "cnn" and rec.method["novelty"] == 2.0
+    assert latent == "cnn" and rec.method["novelty"] == 4.0
     before = bench_nav.method_options("lap3-ar-strict", "MazeS4")[1]
-    assert before == {**rec.method, "novelty": 0.0}
+    assert before == {**preset("recommended", "lap3", "nav", "MazeS4").method, "novelty": 0.0}
+    assert before["n_init"] == before["repartition_every"] == 50
     assert preset("recommended", "lap3", "pets-nav", "pets-MazeS4").method.get("novelty", 0) == 0
 
 

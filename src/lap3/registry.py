@@ -80,7 +80,8 @@ def available_methods() -> list[str]:
 
 
 def make_optimizer(method: str, space: Space, seed: int | None = None, *, preset: str | None = None,
-                   family: str = "synthetic", task: str | None = None, **options: Any) -> Optimizer:
+                   family: str = "synthetic", task: str | None = None, budget: int | None = None,
+                   **options: Any) -> Optimizer:
     """Create a registered optimiser by name, e.g. ``make_optimizer("lap3", space, seed=0)``.
 
     Args:
@@ -88,12 +89,13 @@ def make_optimizer(method: str, space: Space, seed: int | None = None, *, preset
         space: The search space.
         seed: Seed of the optimiser's random streams.
         preset: ``"paper"`` or ``"recommended"`` (:mod:`lap3.optimizers.presets`) for the task
-            ``family`` (and ``task``); ``options`` override the preset's.
+            ``family`` (and ``task``, and the ``budget`` it will get); ``options`` override the
+            preset's.
         **options: Fields of the method's ``Config``.
     """
     klass = get_optimizer_class(method)
     if preset is not None:
         from lap3.optimizers.presets import preset as named_preset
 
-        options = {**named_preset(preset, klass.name, family, task).method, **options}
+        options = {**named_preset(preset, klass.name, family, task, budget).method, **options}
     return klass(space, seed=seed, **options)

@@ -242,12 +242,12 @@ class LaP3Config:
 
     @classmethod
     def preset(cls, name: str, family: str = "synthetic", task: str | None = None,
-               **overrides: Any) -> LaP3Config:
+               budget: int | None = None, **overrides: Any) -> LaP3Config:
         """The named settings (``"paper"``, ``"recommended"``) for a task family, e.g.
         ``LaP3Config.preset("paper", "nav", "SelectObj")`` (:mod:`lap3.optimizers.presets`)."""
         from lap3.optimizers.presets import lap3_options
 
-        return cls(**{**lap3_options(name, family, task), **overrides})
+        return cls(**{**lap3_options(name, family, task, budget), **overrides})
 
     def __post_init__(self) -> None:
         check_lap3_config(self)  # types (numpy scalars -> Python), ranges and names

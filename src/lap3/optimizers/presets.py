@@ -111,10 +111,27 @@ were measured worse on navigation: in 432-500 dimensions with 2000 rollouts a ru
 hardly shrinks, while the warm start refines around a leaf's best samples (16 seeds, CNN latent:
 FourRooms 0 % with persist against 62.5 % without)."""
 
-NAV_NOVELTY: dict[str, Any] = {"novelty": 2.0}
-"""On the navigation tasks the recommended preset adds the novelty bonus (weight 2, 10 neighbours
-in the CNN latent; :mod:`lap3.partition.novelty`), chosen on environment seeds 100-131 (README,
-"Measured: navigation against tuned iCEM and MPPI"). Not for PETS navigation: unmeasured there."""
+NAV_NOVELTY: dict[str, Any] = {"novelty": 4.0}
+"""On the navigation tasks the recommended preset adds the novelty bonus (weight 4, 10 neighbours
+in the CNN latent; :mod:`lap3.partition.novelty`), chosen on environment seeds 100-163 at 200,
+500 and 2000 rollouts among weights 2, 4 and 8 (README, "Measured: navigation against tuned iCEM
+and MPPI"). Not for PETS navigation: unmeasured there."""
+
+NAV_FIRST_REBUILD = (20, 50)
+"""The recommended navigation preset's initial samples and rebuild interval: a tenth of the
+budget, within these bounds (:func:`nav_schedule`)."""
+
+
+def nav_schedule(budget: int | None) -> dict[str, int]:
+    """Initial samples and rebuild interval of the recommended navigation preset for ``budget``
+    rollouts: a tenth of the budget, at least 20 (a leaf) and at most 50 (the paper's, kept from
+    500 rollouts on; ``None``: the default budget of 2000). At 200 rollouts the paper's 50 leave
+    three rebuilds; 20, with the weight-4 bonus, gained +9.4 and +12.5 % in success on MazeS3 and
+    MazeS4 over 50 with weight 2 (tuning seeds 100-163; level on the other three tasks)."""
+    lo, hi = NAV_FIRST_REBUILD
+    first = hi if budget is None else max(lo, min(hi, int(budget) // 10))
+    return {"n_init": first, "repartition_every": first}
+
 
 RECOMMENDED_CONTROL_LAP3: dict[str, Any] = {**RECOMMENDED_PLANNING_LAP3, "sigma_min": 0.0,
                                              "persist": True}
@@ -164,8 +181,10 @@ def _check_family(family: str) -> str:
     return family
 
 
-def lap3_options(name: str, family: str = "synthetic", task: str | None = None) -> dict[str, Any]:
-    """LaP3's options under preset ``name`` for a task family (and task, for Cp).
+def lap3_options(name: str, family: str = "synthetic", task: str | None = None,
+                 budget: int | None = None) -> dict[str, Any]:
+    """LaP3's options under preset ``name`` for a task family (and task, for Cp; and the budget,
+    for the recommended navigation preset's :func:`nav_schedule`).
 
     ``"synthetic"``: the paper's tree and UCB with the authors' default Cp 1 (``"paper"``), or
     :class:`~lap3.optimizers.lap3.LaP3Config`'s defaults (``"recommended"``). ``"nav"``:
@@ -181,7 +200,8 @@ def lap3_options(name: str, family: str = "synthetic", task: str | None = None) 
     if family == "synthetic":
         return {**PAPER_LAP3, "cp": 1.0} if name == "paper" else {}
     if name == "recommended" and family == "nav":  # the novelty bonus is measured on the simulator
-        return {**RECOMMENDED_PLANNING_LAP3, "latent": "features", **({} if learned else NAV_NOVELTY)}
+        nav = {} if learned else {**NAV_NOVELTY, **nav_schedule(budget)}
+        return {**RECOMMENDED_PLANNING_LAP3, "latent": "features", **nav}
     if name == "recommended" and family == "minigrid":
         return {**PAPER_LAP3, "latent": "features", **RECOMMENDED_MINIGRID_LAP3}
     if name == "recommended" and family in ("control", "pets"):
@@ -211,7 +231,8 @@ def lamcts_options(family: str = "synthetic", task: str | None = None) -> dict[s
     return dict(n_init=50, leaf_size=20, cp=cp, ucb="sqrt", normalize=False, sigma_min=1.0)
 
 
-def preset(name: str, method: str, family: str = "synthetic", task: str | None = None) -> Preset:
+def preset(name: str, method: str, family: str = "synthetic", task: str | None = None,
+           budget: int | None = None) -> Preset:
     """The options preset ``name`` gives ``method`` on a task of ``family``.
 
     Args:
@@ -220,6 +241,8 @@ def preset(name: str, method: str, family: str = "synthetic", task: str | None =
         family: One of :data:`FAMILIES` (``"synthetic"``, ``"nav"``, ``"minigrid"``,
             ``"control"``, ``"pets"``, ``"pets-nav"``, ...).
         task: The task name (Cp differs on SelectObj).
+        budget: Evaluations the method will get, or None for the family's default (the
+            recommended navigation LaP3 rebuilds sooner below 500 rollouts, :func:`nav_schedule`).
 
     Raises:
         ValueError: for an unknown preset or family.
@@ -227,7 +250,7 @@ def preset(name: str, method: str, family: str = "synthetic", task: str | None =
     check_preset(name)
     _check_family(family)
     if method == "lap3":
-        opts = lap3_options(name, family, task)
+        opts = lap3_options(name, family, task, budget)
     elif method == "lamcts":
         opts = lamcts_options(family, task)
     elif method in ("cem", "cmaes", "icem", "mppi") and family in SIGMA_INIT:
