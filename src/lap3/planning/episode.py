@@ -135,7 +135,7 @@ def run_episode(task: str | Any, method: str = "lap3", *, preset: str | None = "
     klass = get_optimizer_class(method)
     name = task if isinstance(task, str) else type(task).__name__
     family = task_family_name(task) if isinstance(task, str) else _family_of(task)
-    p = named_preset(preset, klass.name, family, name, budget) if preset is not None else None
+    p = named_preset(preset, klass.name, family, name, budget or None) if preset is not None else None
     opts = {**(p.method if p else {}), **(options or {})}
     planner_opts = {**(p.planner if p else {}), **{k: opts.pop(k) for k in PLANNER_OPTIONS if k in opts}}
     t_opts: dict[str, Any] = {}
