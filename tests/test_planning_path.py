@@ -118,6 +118,24 @@ def test_run_episode_gives_the_recommended_navigation_preset_its_budget() -> Non
     assert (ep.options["n_init"], ep.options["repartition_every"], ep.nfev) == (20, 20, 40)
 
 
+def test_run_episode_gives_the_preset_no_budget_for_the_default(monkeypatch: pytest.MonkeyPatch) -> None:
+    """budget=0 or None plans with the task's default budget, so the preset is told none (its
+    default schedule), not 0 (the smallest)."""
+    from lap3.optimizers import presets
+
+    seen: list[object] = []
+
+    def spy(*args: object) -> None:
+        seen.append(args[-1])
+        raise KeyboardInterrupt  # stop before planning
+
+    monkeypatch.setattr(presets, "preset", spy)
+    for budget in (0, None, 200):
+        with pytest.raises(KeyboardInterrupt):
+            run_episode("MazeS3", "lap3", preset="recommended", budget=budget)
+    assert seen == [None, None, 200]
+
+
 @pytest.mark.parametrize("family", ["nav", "minigrid", "compiler", "molecules", "control",
                                     "nav-policy", "synthetic"])
 def test_paper_presets_keep_the_papers_cma_es_not_the_black_box_defaults(family: str) -> None:

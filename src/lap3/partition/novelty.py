@@ -19,6 +19,7 @@ best point is the best true value.
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial.distance import cdist
 
 from lap3.space import FloatArray
 
@@ -43,15 +44,11 @@ def knn_novelty(Z: FloatArray, k: int) -> FloatArray:
     kk = min(int(k), n - 1)
     if kk < 1:
         return out
-    Zc = Z - Z.mean(axis=0)  # centred: the expansion below loses less to cancellation
-    sq = np.einsum("ij,ij->i", Zc, Zc)
     for s in range(0, n, _BLOCK):
         e = min(s + _BLOCK, n)
-        d2 = sq[s:e, None] + sq[None, :] - 2.0 * (Zc[s:e] @ Zc.T)
-        np.maximum(d2, 0.0, out=d2)
-        d2[np.arange(e - s), np.arange(s, e)] = np.inf  # not its own neighbour
-        near = np.partition(d2, kk - 1, axis=1)[:, :kk]
-        out[s:e] = np.sqrt(near).mean(axis=1)
+        d = cdist(Z[s:e], Z)
+        d[np.arange(e - s), np.arange(s, e)] = np.inf  # not its own neighbour
+        out[s:e] = np.partition(d, kk - 1, axis=1)[:, :kk].mean(axis=1)
     top = out.max()
     return out / top if top > 0 else out
 
