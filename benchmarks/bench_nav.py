@@ -37,7 +37,7 @@ METHODS = ("lap3", "lap3-paper", "cem", "cmaes", "random", "random-s8", "lamcts"
 """Labels: a registered method with its navigation preset; ``lap3`` is the recommended preset's
 optimiser options without the novelty bonus and with 50 initial samples and rebuilds every 50
 evaluations (the preset until 2026-12-24, which the older records measured; the recommended
-preset now is ``lap3-ar-strict-nov4`` from 500 rollouts on and ``lap3-ar-i20-r20-strict-nov4`` at
+preset now is ``lap3-ar-strict-nov4`` from 500 rollouts on and ``lap3-ar-i20-r20-strict-nov2`` at
 200, :func:`lap3.optimizers.presets.nav_schedule`), ``lap3-paper`` the authors'.
 Suffixes: ``-ar`` searches AR(1)-correlated action coordinates
 (rho = AR_RHO, :class:`lap3.planning.action_noise.AR1Actions`), ``-s<sigma>`` sets CEM/CMA-ES's sigma,

@@ -72,7 +72,7 @@ def test_a_mistyped_label_is_refused_not_run_under_a_new_name(label: str) -> Non
 
 
 @pytest.mark.parametrize(("label", "budget"), [("lap3-ar-strict-nov4", 2000), ("lap3-ar-strict-nov4", 500),
-                                             ("lap3-ar-i20-r20-strict-nov4", 200)])
+                                             ("lap3-ar-i20-r20-strict-nov2", 200)])
 def test_the_navigation_label_with_the_novelty_bonus_is_the_recommended_preset(label: str,
                                                                              budget: int) -> None:
     """The §1 rows' labels run what preset='recommended' runs on navigation at their budget;
@@ -82,7 +82,7 @@ def test_the_navigation_label_with_the_novelty_bonus_is_the_recommended_preset(l
     rec = preset("recommended", "lap3", "nav", "MazeS4", budget)
     method, opts, latent, rho, batch, task_opts = bench_nav.method_options(label, "MazeS4")
     assert (method, opts, rho, task_opts) == ("lap3", rec.method, rec.planner["action_corr"], rec.task)
-    assert latent == "cnn" and rec.method["novelty"] == 4.0
+    assert latent == "cnn" and rec.method["novelty"] == (4.0 if budget >= 500 else 2.0)
     before = bench_nav.method_options("lap3-ar-strict", "MazeS4")[1]
     assert before == {**preset("recommended", "lap3", "nav", "MazeS4").method, "novelty": 0.0}
     assert before["n_init"] == before["repartition_every"] == 50

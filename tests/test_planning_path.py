@@ -93,21 +93,25 @@ def test_presets_in_one_place() -> None:
         preset("best", "lap3")
 
 
-@pytest.mark.parametrize(("budget", "first"), [(None, 50), (2000, 50), (500, 50), (499, 49), (300, 30),
-                                             (200, 20), (100, 20), (1, 20)])
-def test_the_recommended_navigation_preset_rebuilds_sooner_below_500_rollouts(budget: int | None,
-                                                                             first: int) -> None:
-    """Initial samples and rebuild interval: a tenth of the budget within [20, 50], by hand; the
-    same through run_episode, make_optimizer and LaP3Config; not on PETS navigation or MiniGrid."""
+@pytest.mark.parametrize(("budget", "first", "weight"), [
+    (None, 50, 4.0), (2000, 50, 4.0), (500, 50, 4.0), (499, 49, 2.0), (300, 30, 2.0),
+    (200, 20, 2.0), (100, 20, 2.0), (1, 20, 2.0)])
+def test_the_recommended_navigation_preset_rebuilds_sooner_below_500_rollouts(
+        budget: int | None, first: int, weight: float) -> None:
+    """Initial samples and rebuild interval: a tenth of the budget within [20, 50], by hand, and
+    the novelty weight 2 below 500 rollouts, 4 from 500; the same through run_episode,
+    make_optimizer and LaP3Config; not on PETS navigation or MiniGrid."""
     from lap3.optimizers.presets import nav_schedule
 
-    assert nav_schedule(budget) == {"n_init": first, "repartition_every": first}
+    assert nav_schedule(budget) == {"n_init": first, "repartition_every": first, "novelty": weight}
     rec = preset("recommended", "lap3", "nav", "MazeS3", budget).method
-    assert (rec["n_init"], rec["repartition_every"], rec["novelty"]) == (first, first, 4.0)
-    assert LaP3Config.preset("recommended", "nav", "MazeS3", budget).n_init == first
+    assert (rec["n_init"], rec["repartition_every"], rec["novelty"]) == (first, first, weight)
+    cfg = LaP3Config.preset("recommended", "nav", "MazeS3", budget)
+    assert (cfg.n_init, cfg.novelty) == (first, weight)
     opt = lap3.make_optimizer("lap3", lap3.Space.box(0, 1, dim=2), preset="recommended",
                               family="nav", budget=budget)
     assert opt.config.repartition_every == first  # type: ignore[attr-defined]
+    assert opt.config.novelty == weight  # type: ignore[attr-defined]
     for family in ("pets-nav", "minigrid"):
         assert preset("recommended", "lap3", family, None, 200).method["n_init"] == 50
     assert preset("paper", "lap3", "nav", "MazeS3", 200).method["n_init"] == 50

@@ -111,26 +111,31 @@ were measured worse on navigation: in 432-500 dimensions with 2000 rollouts a ru
 hardly shrinks, while the warm start refines around a leaf's best samples (16 seeds, CNN latent:
 FourRooms 0 % with persist against 62.5 % without)."""
 
-NAV_NOVELTY: dict[str, Any] = {"novelty": 4.0}
-"""On the navigation tasks the recommended preset adds the novelty bonus (weight 4, 10 neighbours
-in the CNN latent; :mod:`lap3.partition.novelty`), chosen on environment seeds 100-163 at 200,
-500 and 2000 rollouts among weights 2, 4 and 8 (README, "Measured: navigation against tuned iCEM
-and MPPI"). Not for PETS navigation: unmeasured there."""
+NAV_NOVELTY: tuple[float, float] = (2.0, 4.0)
+"""On the navigation tasks the recommended preset adds the novelty bonus (10 neighbours in the
+CNN latent; :mod:`lap3.partition.novelty`): weight 2 below 500 rollouts and 4 from 500 on
+(:func:`nav_schedule`). Weight 4 was chosen among 2, 4 and 8 on environment seeds 100-163 at
+500 rollouts and 100-131 at 2000. At 200 rollouts, on 256 tuning seeds (2000-2255), weight 2 solved
+every SelectObj layout where weight 4 was caught by the near box on 3.1 % of them, level
+elsewhere (README, "Measured: navigation against tuned iCEM and MPPI"). Not for PETS
+navigation: unmeasured there."""
 
 NAV_FIRST_REBUILD = (20, 50)
 """The recommended navigation preset's initial samples and rebuild interval: a tenth of the
 budget, within these bounds (:func:`nav_schedule`)."""
 
 
-def nav_schedule(budget: int | None) -> dict[str, int]:
-    """Initial samples and rebuild interval of the recommended navigation preset for ``budget``
-    rollouts: a tenth of the budget, at least 20 (a leaf) and at most 50 (the paper's, kept from
-    500 rollouts on; ``None``: the default budget of 2000). At 200 rollouts the paper's 50 leave
-    three rebuilds; 20, with the weight-4 bonus, gained +9.4 and +12.5 % in success on MazeS3 and
-    MazeS4 over 50 with weight 2 (tuning seeds 100-163; level on the other three tasks)."""
+def nav_schedule(budget: int | None) -> dict[str, Any]:
+    """Initial samples, rebuild interval and novelty weight of the recommended navigation preset
+    for ``budget`` rollouts (``None``: the default budget of 2000). Samples and interval are a
+    tenth of the budget, at least 20 (a leaf) and at most 50 (the paper's, kept from 500
+    rollouts on); the weight is :data:`NAV_NOVELTY`'s first below 500 rollouts, its second from
+    500. At 200 rollouts the paper's 50 leave three rebuilds; 20 gained +9.4 and +12.5 % in
+    success on MazeS3 and MazeS4 (tuning seeds 100-163; level on the other three tasks)."""
     lo, hi = NAV_FIRST_REBUILD
     first = hi if budget is None else max(lo, min(hi, int(budget) // 10))
-    return {"n_init": first, "repartition_every": first}
+    weight = NAV_NOVELTY[1] if first >= hi else NAV_NOVELTY[0]
+    return {"n_init": first, "repartition_every": first, "novelty": weight}
 
 
 RECOMMENDED_CONTROL_LAP3: dict[str, Any] = {**RECOMMENDED_PLANNING_LAP3, "sigma_min": 0.0,
@@ -200,7 +205,7 @@ def lap3_options(name: str, family: str = "synthetic", task: str | None = None,
     if family == "synthetic":
         return {**PAPER_LAP3, "cp": 1.0} if name == "paper" else {}
     if name == "recommended" and family == "nav":  # the novelty bonus is measured on the simulator
-        nav = {} if learned else {**NAV_NOVELTY, **nav_schedule(budget)}
+        nav = {} if learned else nav_schedule(budget)
         return {**RECOMMENDED_PLANNING_LAP3, "latent": "features", **nav}
     if name == "recommended" and family == "minigrid":
         return {**PAPER_LAP3, "latent": "features", **RECOMMENDED_MINIGRID_LAP3}
