@@ -53,8 +53,8 @@ sets the noise colour of iCEM's samples and of LaP3's initial design and warm st
 the population of CEM, iCEM and MPPI, ``-ar<digits>`` the correlation (``-ar95``: rho 0.95), and
 ``-i<n>`` and ``-r<n>`` LaP3's initial samples and evaluations between rebuilds, ``-nov<w>`` its
 novelty bonus (:mod:`lap3.partition.novelty`), ``-turbo`` its
-TuRBO inner solver (table 21; ``-turbowarm``: TuRBO as it was until 2026-12-24, warm GP refits
-and restarts at the leaf's best point). ``random`` is
+TuRBO inner solver (table 21, also ``lamcts-turbo``; ``-turbowarm``: TuRBO as it was until
+2026-12-24, warm GP refits and restarts at the leaf's best point). ``random`` is
 the authors' random shooting (actions from N(0, 1)), ``random-s8`` the same from N(0, 8^2)."""
 AR_RHO = 0.9
 ABLATIONS: dict[str, dict[str, Any]] = {
@@ -148,6 +148,8 @@ def method_options(label: str, task: str) -> tuple[str, dict[str, Any], str, flo
             opts["noise_beta"] = float(m[1:])
         elif m.startswith("p") and m[1:].isdigit():
             opts["popsize"] = int(m[1:])
+        elif base == "lamcts" and m == "turbo":  # table 21's LaMCTS-TuRBO
+            opts["sampler"] = "turbo"
         elif not _generic(m):
             raise ValueError(f"label {label!r}: unknown modifier {m!r} for {base}")
     return base, opts, "none", rho, BATCH, task_opts

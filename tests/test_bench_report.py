@@ -97,6 +97,10 @@ def test_every_label_of_the_new_tables_parses() -> None:
     warm = bench_nav.method_options("lap3-ar-turbowarm-strict", "MazeS4")
     assert {"sampler": "turbo", "turbo_fit": "warm", "turbo_restart_design": 0}.items() <= \
         warm[1].items()
+    method, opts, *_ = bench_nav.method_options("lamcts-turbo", "MazeS3")  # table 21's LaMCTS-TuRBO
+    assert method == "lamcts" and opts == {**bench_nav.method_options("lamcts", "MazeS3")[1],
+                                           "sampler": "turbo"}
+    assert bench_nav.method_options("lap3-paper-turbo", "MazeS3")[1]["sampler"] == "turbo"
 
 
 def _mg(method: str, seed: int, ret: float, task: str = "MultiRoom-N6") -> dict[str, object]:

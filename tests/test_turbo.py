@@ -121,11 +121,11 @@ def test_fresh_fit_starts_from_the_reference_values_whatever_came_before():
         c = TuRBOSampler(sp, np.random.default_rng(0), fit=mode)._fit(_Region(0.8, 0.0, 0), U, y)
         fits[mode] = (a, b, c)
     a, b, c = fits["fresh"]
-    assert np.allclose(b.kernel_.theta, c.kernel_.theta)
-    assert b.kernel_.k2.noise_level >= 5e-4 - 1e-12  # the reference's noise floor
+    assert np.allclose(b.theta, c.theta)
+    assert np.exp(b.theta[-1]) >= 5e-4 - 1e-12  # the reference's noise floor
     a, b, c = fits["warm"]
-    assert np.allclose(b.kernel_.theta, a.kernel_.theta)  # no refit within refit_every
-    assert not np.allclose(b.kernel_.theta, c.kernel_.theta)
+    assert np.allclose(b.theta, a.theta)  # no refit within refit_every
+    assert not np.allclose(b.theta, c.theta)
 
 
 def test_turbo_restarts_resume_exactly():

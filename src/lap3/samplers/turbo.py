@@ -12,7 +12,8 @@ falls below ``length_min`` is dropped (TuRBO's restart; the next visit starts a 
 In LaP3 (:class:`lap3.samplers.InnerSampler` protocol) a trust region belongs to the leaf where it
 started, like a persistent CMA-ES run: it is fitted on the leaf's samples plus its own
 evaluations, and after a rebuild it continues in whichever leaf holds its best sample. The GP is
-scikit-learn's (Matern 5/2 ARD plus a noise term, targets standardised). With ``fit="fresh"``
+:class:`lap3.samplers.gp.MaternGP` (Matern 5/2 ARD plus a noise term, targets standardised:
+scikit-learn's model, with a faster gradient for many dimensions). With ``fit="fresh"``
 (the default) its hyperparameters are fitted at every batch from TuRBO-1's initial values, as the
 reference code does; ``fit="warm"`` refits every ``refit_every`` new points from the last fit and
 the defaults, at about half the wall time. Each batch of ``batch`` candidates is drawn at once
@@ -41,11 +42,9 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import minimize
 from scipy.stats import qmc
-from sklearn.exceptions import ConvergenceWarning
-from sklearn.gaussian_process import GaussianProcessRegressor
-from sklearn.gaussian_process.kernels import ConstantKernel, Kernel, Matern, WhiteKernel
 
 from lap3.samplers import LeafContext
+from lap3.samplers.gp import MaternGP
 from lap3.space import FloatArray, Space
 
 _HYPER_ITERS = 15  # L-BFGS iterations per start of a warm hyperparameter refit
@@ -55,23 +54,23 @@ FITS = ("fresh", "warm")
 
 
 def _default_kernel(d: int, noise: float = 1e-3,
-                    noise_bounds: tuple[float, float] = (1e-6, 0.1)) -> Kernel:
+                    noise_bounds: tuple[float, float] = (1e-6, 0.1)) -> MaternGP:
     """TuRBO's GP: output scale 1 in [0.05, 20], ARD Matern 5/2 length scales 0.5 in [0.005, 2]
     (unit cube), noise in ``noise_bounds`` (standardised targets). TuRBO-1's authors' code sets
     the noise to 0.005 in [5e-4, 0.2] (:data:`_REFERENCE_NOISE`)."""
-    return (ConstantKernel(1.0, (0.05, 20.0))
-            * Matern(length_scale=np.full(d, 0.5), length_scale_bounds=(0.005, 2.0), nu=2.5)
-            + WhiteKernel(noise, noise_bounds))
+    theta = np.log(np.r_[1.0, np.full(d, 0.5), noise])
+    bounds = np.log(np.vstack([(0.05, 20.0), np.tile((0.005, 2.0), (d, 1)), noise_bounds]))
+    return MaternGP(theta, bounds)
 
 
 _REFERENCE_NOISE: tuple[float, tuple[float, float]] = (5e-3, (5e-4, 0.2))
 
 
 class _TwoStartLBFGS:
-    """scikit-learn's GP optimiser protocol: ``iters`` L-BFGS iterations from the previous
-    hyperparameters and from the defaults, keeping the better marginal likelihood (a warm start
-    alone can stay stuck in the degenerate all-short-length-scale mode). Started at the
-    defaults themselves, it is one start."""
+    """The GP optimiser protocol (:data:`lap3.samplers.gp.Optimizer`): ``iters`` L-BFGS
+    iterations from the previous hyperparameters and from the defaults, keeping the better
+    marginal likelihood (a warm start alone can stay stuck in the degenerate
+    all-short-length-scale mode). Started at the defaults themselves, it is one start."""
 
     def __init__(self, default_theta: FloatArray, iters: int = _HYPER_ITERS) -> None:
         self.default_theta = default_theta
@@ -104,7 +103,7 @@ class _Region:
     batches: dict[int, list[tuple[float, int]]] = field(default_factory=dict)  # (value, row)
     sizes: dict[int, int] = field(default_factory=dict)  # batch -> candidates handed out
     buffer: deque[tuple[FloatArray, int, int]] = field(default_factory=deque)
-    kernel: Kernel | None = None
+    kernel: FloatArray | None = None  # the last fit's log hyperparameters (``fit="warm"``)
     since_fit: int = 0
     succ: int = 0
     fail: int = 0
@@ -297,23 +296,22 @@ class TuRBOSampler:
             U, y = U[keep], y[keep]
         return U, y
 
-    def _fit(self, region: _Region, U: FloatArray, y: FloatArray) -> GaussianProcessRegressor:
+    def _fit(self, region: _Region, U: FloatArray, y: FloatArray) -> MaternGP:
         d = U.shape[1]
         if self.fit == "fresh":  # every batch, from the reference's initial values alone
-            kernel = _default_kernel(d, *_REFERENCE_NOISE)
+            gp = _default_kernel(d, *_REFERENCE_NOISE)
             refit = False
-            optimizer: _TwoStartLBFGS | None = _TwoStartLBFGS(kernel.theta, _FRESH_ITERS)
+            optimizer: _TwoStartLBFGS | None = _TwoStartLBFGS(gp.theta, _FRESH_ITERS)
         else:
             refit = region.kernel is None or region.since_fit >= self.refit_every
-            default = _default_kernel(d)
-            kernel = region.kernel if region.kernel is not None else default
-            optimizer = _TwoStartLBFGS(default.theta) if refit else None
-        gp = GaussianProcessRegressor(kernel=kernel, normalize_y=True, optimizer=optimizer)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", ConvergenceWarning)
-            gp.fit(U, y)
+            gp = _default_kernel(d)
+            default = gp.theta.copy()
+            if region.kernel is not None:
+                gp.theta = region.kernel.copy()
+            optimizer = _TwoStartLBFGS(default) if refit else None
+        gp.fit(U, y, optimizer)
         if refit:
-            region.kernel = gp.kernel_
+            region.kernel = gp.theta.copy()
             region.since_fit = 0
         return gp
 
@@ -327,9 +325,7 @@ class TuRBOSampler:
             gp = None
         else:
             gp = self._fit(region, U, y)
-            assert gp.kernel_ is not None
-            ls = np.asarray(gp.kernel_.k1.k2.length_scale, dtype=float).reshape(-1)
-            ls = np.broadcast_to(ls, (d,))
+            ls = gp.length_scale
         w = ls / ls.mean()
         w = w / np.prod(w) ** (1.0 / d)
         lb, ub = centre - w * region.length / 2.0, centre + w * region.length / 2.0
@@ -373,7 +369,7 @@ class TuRBOSampler:
         for k, x in enumerate(self.space.clip(self._lo + sob * self._w)):
             region.buffer.append((x, bid, k))
 
-    def _thompson(self, gp: GaussianProcessRegressor, cand: FloatArray, b: int) -> NDArray[np.intp]:
+    def _thompson(self, gp: MaternGP, cand: FloatArray, b: int) -> NDArray[np.intp]:
         """Indices of ``b`` distinct candidates, each the minimiser of one joint posterior draw."""
         mean, cov = gp.predict(cand, return_cov=True)
         m = cand.shape[0]
