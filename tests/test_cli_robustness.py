@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lap3.cli import MAX_SIZE, UsageError, check_output, typed_options
+from lap3.cli_args import MAX_SIZE, UsageError, check_output, typed_options
 from lap3.runner import Experiment, ResultStore, register_experiment, run_experiment
 from lap3.runner.experiments import grid
 from lap3.runner.store import ClaimOwner, NotAResultsDatabaseError

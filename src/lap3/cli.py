@@ -8,24 +8,30 @@ stored, so rerunning the command resumes it).
 from __future__ import annotations
 
 import argparse
-import dataclasses
-import json
 import os
-import re
 import sys
-import tempfile
-import types
-import typing
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any
 
 import numpy as np
 
 import lap3
+from lap3.cli_args import (
+    Parser,
+    UsageError,
+    check_output,
+    name_list,
+    nonnegative_int,
+    options_dict,
+    parse_option,
+    positive_int,
+    size_arg,
+    typed_options,
+)
 from lap3.minimize import ObjectiveError, minimize
-from lap3.registry import available_methods, get_optimizer_class, make_optimizer
+from lap3.registry import available_methods, make_optimizer
 from lap3.runner.execute import run_experiment
 from lap3.runner.experiments import available_experiments, get_experiment
 from lap3.runner.insight import MAX_WALL_S, write_insight
@@ -51,223 +57,6 @@ Results are stored per trial in an SQLite file (default ./{DEFAULT_DB}); an inte
 """
 
 
-class UsageError(Exception):
-    """A mistake in the command line; printed as one line, exit status 2."""
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> NoReturn:
-        raise UsageError(message)
-
-
-def _positive_int(text: str) -> int:
-    try:
-        n = int(text)
-    except ValueError:
-        n = 0
-    if n < 1 or str(n) != text.strip().lstrip("+"):
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return n
-
-
-def _size(text: str) -> int:
-    """A positive integer of at most :data:`MAX_SIZE` (a dimension, a batch)."""
-    n = _positive_int(text)
-    if n > MAX_SIZE:
-        raise argparse.ArgumentTypeError(f"expected at most {MAX_SIZE}, got {text!r}")
-    return n
-
-
-def _nonnegative_int(text: str) -> int:
-    if not text.strip().isdigit():
-        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}")
-    return int(text)
-
-
-def _name_list(text: str) -> list[str]:
-    names = [t.strip() for t in text.split(",") if t.strip()]
-    if not names:
-        raise argparse.ArgumentTypeError(f"expected comma-separated names, got {text!r}")
-    return names
-
-
-_KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
-
-
-def parse_option(text: str) -> tuple[str, Any]:
-    """``key=value`` with the value read as a JSON literal when possible (``cp=1.5``,
-    ``use_x=true``, ``sizes=[1,2]``), else kept as a string (``kernel=rbf``)."""
-    key, sep, raw = text.partition("=")
-    key = key.strip()
-    if not sep or not _KEY.match(key):
-        raise argparse.ArgumentTypeError(f"expected KEY=VALUE (e.g. cp=1.5), got {text!r}")
-    try:
-        value: Any = json.loads(raw)
-    except ValueError:
-        value = raw
-    return key, value
-
-
-def _options(pairs: Sequence[tuple[str, Any]] | None) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in pairs or ():
-        if k in out:
-            raise UsageError(f"argument -o/--option: {k!r} given twice")
-        out[k] = v
-    return out
-
-
-# -- checks made before any work -------------------------------------------------------------
-MAX_SIZE = 10**6
-"""Largest value an integer ``-o`` option may take (populations, sample caps, network sizes)."""
-
-POPULATION_OPTIONS = ("popsize", "min_popsize", "n_init")
-"""Integer options that size a batch of evaluations: at most the ``--budget``."""
-
-_TYPE_NAMES: dict[type, str] = {bool: "true or false", int: "an integer", float: "a number",
-                                str: "a string"}
-
-
-def _field_kinds(config: Any) -> dict[str, tuple[type, bool]]:
-    """Field name -> (bool, int, float or str; whether None is allowed) of a Config dataclass,
-    from its annotations; fields of other types are left out (not checked here)."""
-    if not dataclasses.is_dataclass(config):
-        return {}
-    try:
-        hints = typing.get_type_hints(config)
-    except Exception:  # unresolvable annotations: the Config checks its values itself
-        return {}
-    out = {}
-    for f in dataclasses.fields(config):
-        hint = hints.get(f.name)
-        union = isinstance(hint, types.UnionType) or typing.get_origin(hint) is typing.Union
-        members = typing.get_args(hint) if union else (hint,)
-        base = [m for m in members if m is not type(None)]
-        if len(base) == 1 and base[0] in _TYPE_NAMES:
-            out[f.name] = (base[0], len(base) < len(members))
-    return out
-
-
-def _shown(value: Any) -> str:
-    return value if isinstance(value, str) else json.dumps(value)
-
-
-def _typed_value(key: str, value: Any, kind: tuple[type, bool], method: str,
-                 budget: int | None) -> Any:
-    base, nullable = kind
-    expected = _TYPE_NAMES[base] + (" or null" if nullable else "")
-    given = _shown(value)
-
-    def refuse(detail: str = "") -> NoReturn:
-        raise UsageError(f"-o {key}={given}: method {method} expects {expected} for "
-                         f"{key}{detail}")
-
-    if value is None:
-        return None if nullable else refuse()
-    if base is str:
-        return value if isinstance(value, str) else _shown(value)
-    if isinstance(value, bool) != (base is bool):
-        refuse()
-    if base is bool:
-        return value
-    if base is float:
-        if isinstance(value, int | float):
-            return float(value)
-        try:
-            return float(value)  # inf, nan (the Config says whether they are allowed)
-        except (TypeError, ValueError):
-            refuse()
-    if isinstance(value, float) and value.is_integer():
-        value = int(value)  # 1e3
-    if not isinstance(value, int):
-        refuse()
-    if abs(value) > MAX_SIZE:
-        refuse(f" of at most {MAX_SIZE}")
-    if key in POPULATION_OPTIONS and budget is not None and value > budget:
-        refuse(f" of at most the budget ({budget} evaluations, --budget)")
-    return value
-
-
-def typed_options(method: str, pairs: Sequence[tuple[str, Any]] | None,
-                  budget: int | None = None) -> list[tuple[str, Any]]:
-    """The ``-o KEY=VALUE`` pairs checked and converted against the field types of
-    ``method``'s ``Config`` (an int field takes integers up to :data:`MAX_SIZE`, a float field
-    numbers, a bool field true/false, ``null`` where the default may be None; the
-    :data:`POPULATION_OPTIONS` at most ``budget``). Keys that are not Config fields (planner
-    options, typos) pass unchanged, to be checked where they are used.
-
-    Raises:
-        UsageError: naming the option, the expected type and the method.
-    """
-    if not pairs:
-        return []
-    try:
-        klass = get_optimizer_class(method)
-    except ValueError as exc:
-        raise UsageError(str(exc)) from exc
-    kinds = _field_kinds(getattr(klass, "Config", None))
-    return [(k, _typed_value(k, v, kinds[k], klass.name, budget) if k in kinds else v)
-            for k, v in pairs]
-
-
-PICTURE_SUFFIXES = ("eps", "jpeg", "jpg", "pdf", "png", "ps", "svg", "svgz", "tif", "tiff",
-                    "webp")
-"""File types a picture (``--out`` of ``lap3 plan``) may be written as (matplotlib's)."""
-
-
-def check_output(flag: str, path: str | os.PathLike[str] | None, *, directory: bool = False,
-                 beside: bool = False, picture: bool = False) -> None:
-    """Refuse, before any work starts, an output path that cannot be written.
-
-    A missing folder is fine when it can be made (the writers make it): the nearest existing
-    one must then be writable. Writability is tried by creating an unnamed temporary file
-    there (so it also holds for root and for read-only file systems).
-
-    Args:
-        flag: The option, for the message (e.g. ``"--out"``).
-        path: The file (``directory=True``: the folder) to be written; None: nothing to check.
-        directory: ``path`` is a folder that files are written into.
-        beside: Also the folder of an existing file must be writable (SQLite writes its
-            journal beside the database).
-        picture: ``path`` is a picture: its suffix, if any, must be a known image type.
-
-    Raises:
-        UsageError: ``"--out: cannot write PATH: why"``.
-    """
-    if path is None:
-        return
-    text = os.fspath(path)
-
-    def refuse(why: str) -> NoReturn:
-        raise UsageError(f"{flag}: cannot write {text}: {why}")
-
-    if not text.strip():
-        raise UsageError(f"{flag}: empty path")
-    target = Path(text)
-    suffix = target.suffix.lower().lstrip(".")
-    if picture and suffix and suffix not in PICTURE_SUFFIXES:
-        refuse(f"unknown picture type .{suffix} (use one of {', '.join(PICTURE_SUFFIXES)})")
-    if target.exists():
-        if directory != target.is_dir():
-            refuse("not a directory" if directory else "it is a directory")
-        if not directory and not os.access(target, os.W_OK):
-            refuse("permission denied")
-        if not (directory or beside):
-            return
-        folder = target if directory else target.parent
-    else:
-        folder = target.parent
-        while not folder.exists() and folder != folder.parent:
-            folder = folder.parent
-        if not folder.is_dir():
-            refuse(f"{folder} is not a directory")
-    try:
-        with tempfile.TemporaryFile(dir=folder):
-            pass
-    except OSError as exc:
-        refuse(f"directory {folder} is not writable ({exc.strerror or exc})")
-
-
 def _progress_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="show a progress bar (default: when stderr is a terminal)")
@@ -276,7 +65,7 @@ def _progress_arg(p: argparse.ArgumentParser) -> None:
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``lap3`` command."""
     fmt = argparse.RawDescriptionHelpFormatter
-    parser = _Parser(
+    parser = Parser(
         prog="lap3", formatter_class=fmt, epilog=EPILOG,
         description="LaP3 (latent space partitions for path planning) and baselines: run one "
                     "optimisation, or the paper's benchmark tables.")
@@ -289,11 +78,11 @@ def build_parser() -> argparse.ArgumentParser:
                        epilog="example:\n  lap3 minimize ackley --dim 20 --budget 1000 "
                               "--method random --seed 0")
     p.add_argument("task", metavar="TASK", help="task name (see `lap3 list`), e.g. ackley")
-    p.add_argument("--dim", type=_size, default=20, help="dimension (default 20)")
-    p.add_argument("--budget", type=_positive_int, default=1000,
+    p.add_argument("--dim", type=size_arg, default=20, help="dimension (default 20)")
+    p.add_argument("--budget", type=positive_int, default=1000,
                    help="number of evaluations (default 1000)")
     p.add_argument("--method", default="lap3", help="optimiser name (default lap3)")
-    p.add_argument("--seed", type=_nonnegative_int, default=0, help="random seed (default 0)")
+    p.add_argument("--seed", type=nonnegative_int, default=0, help="random seed (default 0)")
     p.add_argument("-o", "--option", type=parse_option, action="append", metavar="KEY=VALUE",
                    help="method option, repeatable; values are JSON literals or strings")
     _progress_arg(p)
@@ -317,18 +106,18 @@ def build_parser() -> argparse.ArgumentParser:
                    "(DoorKey-6x6, DoorKey-8x8, KeyCorridorS3R3, KeyCorridorS3R4, MultiRoom-N4-S5, "
                    "MultiRoom-N6), a compiler task (compiler-adpcm ... compiler-sha), a control "
                    "task (halfcheetah, walker2d, ...) or pets-<control task>; lap3 list")
-    p.add_argument("--seed", type=_nonnegative_int, default=0,
+    p.add_argument("--seed", type=nonnegative_int, default=0,
                    help="environment seed, also the planner's (default 0)")
     p.add_argument("--method", default="lap3", help="optimiser name (default lap3)")
-    p.add_argument("--budget", type=_positive_int, default=None,
+    p.add_argument("--budget", type=positive_int, default=None,
                    help="rollouts (default 2000; 50 pass sequences on a compiler task; per "
                         "replanning step on a control task, default 500)")
-    p.add_argument("--batch-size", type=_size, default=None, metavar="Q",
+    p.add_argument("--batch-size", type=size_arg, default=None, metavar="Q",
                    help="candidate plans simulated per optimiser ask (default: 20; 2 on a "
                         "compiler task; the paper's LaP3: 1)")
-    p.add_argument("--workers", type=_positive_int, default=None,
+    p.add_argument("--workers", type=positive_int, default=None,
                    help="compiler tasks: sequences compiled and run at a time (default 1)")
-    p.add_argument("--episode-steps", type=_positive_int, default=None, metavar="T",
+    p.add_argument("--episode-steps", type=positive_int, default=None, metavar="T",
                    help="control and PETS tasks: steps of each MPC episode (default: the "
                         "task's own, e.g. 1000 on halfcheetah)")
     p.add_argument("--preset", choices=("paper", "recommended"), default="paper",
@@ -354,17 +143,17 @@ def build_parser() -> argparse.ArgumentParser:
                        epilog="example:\n  lap3 bench synthetic-small --methods random "
                               "--trials 3 --workers 2")
     p.add_argument("experiment", metavar="EXPERIMENT", help="experiment name (see `lap3 list`)")
-    p.add_argument("--trials", type=_positive_int, default=None,
+    p.add_argument("--trials", type=positive_int, default=None,
                    help="seeded trials per cell (default: the experiment's own)")
-    p.add_argument("--workers", type=_positive_int, default=None,
+    p.add_argument("--workers", type=positive_int, default=None,
                    help="worker processes (default: the number of CPUs; 1 runs in-process)")
     p.add_argument("--db", default=DEFAULT_DB, help=f"results database (default ./{DEFAULT_DB})")
     p.add_argument("--scheduler", default=None, metavar="ADDR",
                    help="run the trials on a Dask cluster, e.g. tcp://host:8786 (pip install "
                         "lap3[dask]); default: a local process pool")
-    p.add_argument("--methods", type=_name_list, default=None, metavar="A,B",
+    p.add_argument("--methods", type=name_list, default=None, metavar="A,B",
                    help="run only these methods (names or row labels)")
-    p.add_argument("--tasks", type=_name_list, default=None, metavar="A,B",
+    p.add_argument("--tasks", type=name_list, default=None, metavar="A,B",
                    help="run only these tasks (names like ackley, or columns like Ackley-20D)")
     _progress_arg(p)
     p.set_defaults(func=cmd_bench)
@@ -388,7 +177,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "COLUMN-tsne.png (t-SNE of the sample latents by sampling time) in the "
                         "plots folder; the re-run is checked against the stored value. Off by "
                         "default: each re-run takes as long as the trial did")
-    p.add_argument("--insight-seed", type=_nonnegative_int, default=None, metavar="SEED",
+    p.add_argument("--insight-seed", type=nonnegative_int, default=None, metavar="SEED",
                    help="with --insight: re-run this seed (default: the lowest stored)")
     p.add_argument("--insight-max-wall", type=float, default=MAX_WALL_S, metavar="S",
                    help="with --insight: skip trials that took longer than S seconds "
@@ -407,7 +196,7 @@ def _show_progress(flag: bool | None) -> bool:
 
 def cmd_minimize(args: argparse.Namespace) -> int:
     """``lap3 minimize``."""
-    options = _options(args.option)
+    options = options_dict(args.option)
     try:
         task: Any = make_task(args.task, dim=args.dim)
         opt = make_optimizer(args.method, task.space, seed=args.seed, **options)
@@ -459,7 +248,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
                 raise ValueError("--episode-steps: only for control and PETS tasks")
             task_options["episode_steps"] = args.episode_steps
         ep = run_episode(args.task, args.method, preset=args.preset, budget=args.budget,
-                         seed=args.seed, options=_options(args.option), task_options=task_options,
+                         seed=args.seed, options=options_dict(args.option), task_options=task_options,
                          batch_size=args.batch_size, progress=_show_progress(args.progress))
     except ImportError as exc:
         extra = missing_extra(exc)
