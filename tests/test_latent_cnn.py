@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import lap3.latents.nav_cnn as lc
+import lap3.latents.nav_cnn_authors as lca
 from lap3.envs.nav.layouts import NavLayout
 from lap3.envs.nav.render import background, pose_features, rollout_frames
 from lap3.latents import available_latents, make_latent
@@ -152,21 +153,21 @@ def test_authors_variant_matches_dense_and_flat_frames(rollouts: dict[str, np.nd
     lay = maze_like_layout()
     poses = pose_features(rollouts["pos"], rollouts["head"], rollouts["alive"])[:10]
     frames = rollouts["frames"][:10]
-    lat = lc.AuthorsCNNLatent(seed=2, layout=lay)
+    lat = lca.AuthorsCNNLatent(seed=2, layout=lay)
     lat.fit(np.zeros((10, 2)), poses)
     assert lat.frames is not None and np.array_equal(lat.frames, frames) and lat.mean is not None
     mean = frames.astype(np.float64).mean(0).astype(np.float32)
     ref = lat.cnn.forward(np.abs(frames.astype(np.float32) - mean))
     z = lat.transform(np.zeros((10, 2)), poses)
     np.testing.assert_allclose(z, ref, rtol=1e-5, atol=1e-5 * np.abs(ref).max())
-    assert isinstance(make_latent("cnn-authors", True), lc.AuthorsCNNLatent)
-    flat = lc.AuthorsCNNLatent(seed=2)  # features = the flattened frames themselves
+    assert isinstance(make_latent("cnn-authors", True), lca.AuthorsCNNLatent)
+    flat = lca.AuthorsCNNLatent(seed=2)  # features = the flattened frames themselves
     flat_f = frames.reshape(10, -1).astype(float)
     flat.fit(np.zeros((10, 2)), flat_f)
     np.testing.assert_allclose(flat.transform(np.zeros((10, 2)), flat_f), ref, rtol=1e-5,
                                atol=1e-5 * np.abs(ref).max())
     # The batch mean matters: encoding a sub-batch changes the features (why it is not cacheable).
-    lat2 = lc.AuthorsCNNLatent(seed=2, layout=lay)
+    lat2 = lca.AuthorsCNNLatent(seed=2, layout=lay)
     lat2.fit(np.zeros((5, 2)), poses[:5])
     assert not np.allclose(lat2.transform(np.zeros((5, 2)), poses[:5]), z[:5])
 
@@ -217,7 +218,7 @@ def test_nav_authors_latent_wired_through_objective() -> None:
     lat = make_latent(obj.partition_latent, True)
     lat.fit(X, poses)
     Z = lat.transform(X, poses)
-    ref = lc.AuthorsCNNLatent(seed=3, layout=obj.layout)
+    ref = lca.AuthorsCNNLatent(seed=3, layout=obj.layout)
     ref.fit(X, poses)
     assert Z.shape == (6, 960) and np.allclose(Z, ref.transform(X, poses))
     res = lap3.maximize(obj, obj.space, 60, method="lap3", seed=0, vectorized=True, batch_size=20,

@@ -10,6 +10,7 @@ import pytest
 
 import lap3.envs.nav.render as render
 import lap3.latents.nav_cnn as lc
+import lap3.latents.nav_cnn_authors as lca
 from lap3.envs.nav.layouts import NavLayout, make_layout
 from lap3.envs.nav.sim import NavSim
 
@@ -49,7 +50,7 @@ def check_same_as_old(layout: NavLayout, poses: np.ndarray, new_poses: np.ndarra
                       monkeypatch: pytest.MonkeyPatch) -> None:
     mean, z, enc = old_fit(lc.RandomCNN3D(seed), layout, poses)
     z_new = enc(new_poses)
-    lat = lc.AuthorsCNNLatent(seed=seed, layout=layout, chunk=chunk)
+    lat = lca.AuthorsCNNLatent(seed=seed, layout=layout, chunk=chunk)
     with monkeypatch.context() as m:  # neither fit nor transform draws a frame
         m.setattr(render, "render_frames", _refuse)
         m.setattr(render, "render_poses", _refuse)

@@ -56,8 +56,8 @@ _LATENTS: dict[str, LatentFactory] = {
     "pca": _pca,
     "pca-features": _pca_features,
     "cnn": _lazy("lap3.latents.nav_cnn:CNNLatent"),
-    "cnn-authors": _lazy("lap3.latents.nav_cnn:AuthorsCNNLatent"),
-    "nav-cnn-authors": _lazy("lap3.latents.nav_cnn:nav_authors_latent"),
+    "cnn-authors": _lazy("lap3.latents.nav_cnn_authors:AuthorsCNNLatent"),
+    "nav-cnn-authors": _lazy("lap3.latents.nav_cnn_authors:nav_authors_latent"),
 }
 
 

@@ -14,7 +14,8 @@ had from cached CNN(f).
   the layout's static agent-free frame (so dead, all-zero frames give -background). Each sample is
   encoded ONCE, when evaluated; the objective returns it as the candidate's ``features``, and at
   each rebuild :class:`CNNLatent` only centres them by the batch mean (no re-encoding: docs/pitfalls.md §6).
-* The authors' (:class:`AuthorsCNNLatent`, latent ``"cnn-authors"``): CNN(|frames - batch mean|),
+* The authors' (latent ``"cnn-authors"``,
+  :class:`lap3.latents.nav_cnn_authors.AuthorsCNNLatent`): CNN(|frames - batch mean|),
   the mean over all samples, every sample re-encoded at each fit; from poses it never draws the
   frames (:mod:`lap3.latents.nav_pixels`; ``frames`` renders them on request). For the ablation
   and as a cross-check.
@@ -453,95 +454,6 @@ class CNNLatent:
         return np.asarray(features, dtype=float) - self._mean
 
 
-class AuthorsCNNLatent:
-    """Latent ``"cnn-authors"``: CNN(|frames - batch mean|), all samples re-encoded at each fit.
-
-    With a ``layout``, features are :func:`lap3.envs.nav.render.pose_features` rows, and the frames
-    they render to are never drawn: the batch mean and each live frame's changed pixels (the
-    agent's) come from the poses (:mod:`lap3.latents.nav_pixels`), the same bits as from the
-    frames. Otherwise features are flattened uint8 frames (n, F * 60 * 80 * 3), memory-hungry in
-    the sample store (8 bytes per pixel channel).
-    """
-
-    uses_features = True
-
-    def __init__(self, seed: int = 0, layout: Any = None, chunk: int = 32) -> None:
-        self.cnn, self.layout, self.chunk = RandomCNN3D(seed), layout, int(chunk)
-        self.mean: F32 | None = None
-        self._frames_kept: U8 | None = None
-        self._fit_features: Any = None
-        self._Z: F32 | None = None
-        self._encode: Callable[[Any], F32] | None = None
-        self._work: dict[int, F32] = {}  # forward_sparse's scratch, all zeros between calls
-
-    @property
-    def frames(self) -> U8 | None:
-        """The fitted samples' frames (n, F, 60, 80, 3) uint8, as the authors keep them; with a
-        layout rendered from the poses on first access (and kept until the next fit)."""
-        if self._frames_kept is None and self.layout is not None and self._fit_features is not None:
-            self._frames_kept = self._frames(self._fit_features)
-        return self._frames_kept
-
-    def _frames(self, features: FloatArray) -> U8:
-        from lap3.envs.nav import render
-
-        F = np.asarray(features)
-        if self.layout is not None:
-            return render.render_poses(self.layout, F)
-        per = render.FRAME_HEIGHT * render.FRAME_WIDTH * 3
-        if F.ndim != 2 or F.shape[1] % per:
-            raise ValueError(f"latent 'cnn-authors': features must be flattened frames (n, F * {per})")
-        return np.clip(np.rint(F), 0, 255).astype(np.uint8).reshape(len(F), -1, render.FRAME_HEIGHT,
-                                                                     render.FRAME_WIDTH, 3)
-
-    def fit(self, X: FloatArray, features: FloatArray | None) -> None:
-        """Take the frames' batch mean and encode them all (the authors' re-encoding)."""
-        if features is None:
-            raise ValueError("latent 'cnn-authors': the objective returned no features")
-        self._frames_kept = None
-        if self.layout is not None:
-            from lap3.envs.nav.render import background
-            from lap3.latents.nav_pixels import frame_sums, pose_pixels
-
-            pixels = pose_pixels(self.layout, features)
-            ref = background(self.layout)
-            mean = (frame_sums(ref, *pixels) / len(pixels[0])).astype(np.float32)
-        else:
-            fr = self._frames_kept = self._frames(features)
-            mean = (fr.sum(axis=0, dtype=np.int64) / len(fr)).astype(np.float32)
-            # Any reference frame gives exact results; one close to most live frames keeps the sparse
-            # part small.
-            live = fr[fr.reshape(len(fr), fr.shape[1], -1).any(axis=2)]
-            ref = live[0] if len(live) else fr[0, 0]
-        ref_d = np.abs(ref.astype(np.float32) - mean)  # |reference - mean| per frame
-        tables = PatternTables(self.cnn, lambda d: np.where(d[:, None, None, None], mean, ref_d))
-        self.mean, self._fit_features = mean, features
-        if self.layout is not None:
-            from lap3.latents.nav_pixels import encode_poses
-
-            def enc(poses: Any, px: Any = None) -> F32:
-                return encode_poses(self.cnn, self.layout, poses, mean, ref_d, tables, self.chunk,
-                                    self._work, px)
-
-            self._encode, self._Z = enc, enc(features, pixels)
-            return
-
-        def delta(v: U8, t: IntArray, i: IntArray, j: IntArray) -> F32:
-            return np.abs(v.astype(np.float32) - mean[t, i, j]) - ref_d[t, i, j]
-
-        self._encode = lambda feats: _encode_sparse(self.cnn, self._frames(feats), ref, delta, tables,
-                                                    self.chunk, {})
-        self._Z = _encode_sparse(self.cnn, fr, ref, delta, tables, self.chunk, {})
-
-    def transform(self, X: FloatArray, features: FloatArray | None) -> FloatArray:
-        """The fitted encodings, or new samples encoded against the fitted mean."""
-        if features is None or self._Z is None or self._encode is None:
-            raise ValueError("latent 'cnn-authors': needs features and a prior fit")
-        if features is self._fit_features:
-            return self._Z.astype(float)
-        return self._encode(features).astype(float)
-
-
 def positions_features(positions: FloatArray, alive: NDArray[np.bool_] | None, every: int = 20) -> FloatArray:
     """Sub-sampled agent positions (B, 2 F): (x, z) at steps 0, every, ...; the last live one after an end."""
     pos = np.asarray(positions, dtype=float)
@@ -555,11 +467,3 @@ def positions_features(positions: FloatArray, alive: NDArray[np.bool_] | None, e
             raise ValueError(f"alive: expected shape ({b}, {t1}), got {al.shape}")
         steps = np.maximum(np.maximum.accumulate(np.where(al, steps, -1), axis=1), 0)
     return np.take_along_axis(pos, steps[:, ::every, None], axis=1).reshape(b, -1)
-
-
-
-def nav_authors_latent(task: str, seed: str, **kw: Any) -> AuthorsCNNLatent:
-    """``"nav-cnn-authors:TASK:SEED"``: the authors' latent on pose features of that navigation episode."""
-    from lap3.envs.nav.layouts import make_layout
-
-    return AuthorsCNNLatent(seed=int(seed), layout=make_layout(task, int(seed)))

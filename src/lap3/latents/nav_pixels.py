@@ -4,7 +4,7 @@ A live frame is the layout's :func:`~lap3.envs.nav.render.background` with the a
 to :data:`~lap3.envs.nav.render.AGENT_COLOUR`; a dead frame (alive flag off) is all zeros. So the
 batch's integer frame sum and each frame's pixels that differ from the background follow from the
 poses and the renderer's agent pixels (:func:`lap3.envs.nav.render.rollout_agent_pixels`),
-exactly, with no (B, F, 60, 80, 3) array: :class:`lap3.latents.nav_cnn.AuthorsCNNLatent` uses them.
+exactly, with no (B, F, 60, 80, 3) array: :class:`lap3.latents.nav_cnn_authors.AuthorsCNNLatent` uses them.
 """
 from __future__ import annotations
 
