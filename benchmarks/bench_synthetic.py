@@ -14,7 +14,8 @@ where it stopped (``--out``). Time it on an otherwise idle machine.
 Labels beyond the registered methods: ``lap3-turbo`` (the TuRBO inner solver on the tree settings
 it was measured with; ``-warm``: TuRBO as it was until 2026-12-24, ``-fit``: its fresh GP fit
 without the restart designs), ``lap3-before`` (the black-box defaults until 2026-12-24) and
-``lap3-elitist`` (the default with ``elitist=True``).
+``lap3-elitist`` (the default of before 2026-12-25 with ``elitist=True``) and ``lap3-nopolish``
+(the default without its final polish run, ``polish=0``: the default until 2026-12-25).
 """
 
 from __future__ import annotations
@@ -48,7 +49,8 @@ LABELS: dict[str, tuple[str, dict[str, Any]]] = {  # extra labels: (method, opti
     "lap3-turbo-warm": ("lap3", {**LAP3_BEFORE, **TURBO_BEFORE}),
     "lap3-turbo-fit": ("lap3", {**LAP3_BEFORE, "sampler": "turbo", "turbo_restart_design": 0}),
     "lap3-before": ("lap3", LAP3_BEFORE),
-    "lap3-elitist": ("lap3", {"elitist": True}),
+    "lap3-elitist": ("lap3", {"elitist": True, "polish": 0.0}),
+    "lap3-nopolish": ("lap3", {"polish": 0.0}),
 }
 
 

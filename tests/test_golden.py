@@ -21,12 +21,12 @@ GOLDEN = Path(__file__).parent / "golden" / "recommendations.json"
 
 PAPER_LAP3 = dict(n_init=50, leaf_size=20, repartition_every=50, repartition_growth=0.0,
                   cp=2.0, ucb="sqrt", normalize=False, node_value="max", sigma_min=1.0,
-                  persist=False, sigma_mult=1.0)
+                  persist=False, sigma_mult=1.0, polish=0.0)
 """The paper's LaP3 (docs/algorithm.md; the authors' code): N_thres 20, a rebuild every 50
 evaluations, UCB on the node max with the sqrt form on unnormalised values at Cp 2 (their
 MiniWorld / MiniGrid setting), a fresh CMA-ES warm-started from the selected leaf's best samples
-at every selection with a step of at least 1. Written out, not read from the presets, so that
-the entry pins the algorithm at these settings.
+at every selection with a step of at least 1, no final polish run. Written out, not read from
+the presets, so that the entry pins the algorithm at these settings.
 
 On this run's unnormalised Ackley values the bonus at Cp <= 4 never outweighs the value gaps
 (Cp 0 to 4 give the same result), so this entry pins the tree, the warm start and its sigma_min

@@ -12,7 +12,8 @@ class LaMCTSConfig(LaP3Config):
     """LaMCTS (Wang et al. 2020) as the paper's baseline: mean UCB, partition on x (with the
     value), candidates restricted to the region, a fresh warm-started CMA-ES per selection
     (the appendix's LaMCTS-CMA; the original used TuRBO/BO). Its initial samples, Cp, step
-    multiplier and restarts stay at LaP3's black-box defaults of before 2026-12-24."""
+    multiplier and restarts stay at LaP3's black-box defaults of before 2026-12-24; no final
+    polish run."""
 
     node_value: str = "mean"
     latent: str = "x"
@@ -24,6 +25,7 @@ class LaMCTSConfig(LaP3Config):
     stall: int | None = 0
     restrict_to_region: bool = True
     repartition_every: int = 20
+    polish: float = 0.0
 
 
 class LaMCTS(LaP3):

@@ -10,9 +10,8 @@ The loop of docs/algorithm.md §2-§7:
 4. The inner sampler proposes the batch inside the selected leaf (:mod:`lap3.samplers`).
 5. Each told value is credited to the leaf and its ancestors until the next rebuild.
 
-With ``sampling_latent="realnvp"`` (the "-latent Phi_h" ablation, appendix F.7, table 19) the
-inner sampler works in the latent of a RealNVP flow refitted at every rebuild
-(:mod:`lap3.latents.realnvp`).
+With ``sampling_latent="realnvp"`` (appendix F.7, table 19) the inner sampler works in the
+latent of a RealNVP flow refitted at every rebuild. With ``polish`` a final elitist run follows.
 
 Utility = -value: the tree speaks "higher is better" like the paper, the optimiser minimises
 like every optimiser in the package.
@@ -29,6 +28,7 @@ from lap3.base import IntArray, Optimizer
 from lap3.latents import LatentMap, make_latent
 from lap3.latents.realnvp import RealNVP
 from lap3.optimizers.lap3_checks import check_lap3_config
+from lap3.optimizers.polish import Polish, polish_start, polish_step
 from lap3.partition.novelty import novelty_utility
 from lap3.partition.split import SplitConfig
 from lap3.partition.tree import Node, PartitionTree
@@ -43,22 +43,11 @@ from lap3.samplers import (
     TuRBOSampler,
     UniformSampler,
 )
+from lap3.samplers.cmaes import resolve_stall
 from lap3.samplers.noise import sequence_noise
 from lap3.space import FloatArray
 
-STALL_PER_DIM = 10
-"""The default retirement streak, per dimension: a run 10 D candidates without improvement
-retires (100 at D = 10, as chosen on BBOB; at D = 100 a fixed 100 retired runs still
-converging on Ackley, docs/algorithm.md §10)."""
-
-
-def resolve_stall(stall: int | None, dim: int) -> int:
-    """``stall``, or :data:`STALL_PER_DIM` x ``dim`` when it is None."""
-    return STALL_PER_DIM * int(dim) if stall is None else int(stall)
-
-
-# Child-stream keys (see Optimizer.child_rng).
-_RNG_SELECT, _RNG_SAMPLER, _RNG_INIT, _RNG_FLOW = 11, 12, 13, 14  # distinct from the baselines
+_RNG_SELECT, _RNG_SAMPLER, _RNG_INIT, _RNG_FLOW, _RNG_POLISH = 11, 12, 13, 14, 15  # child streams
 _RNG_TREE_SUBSET = 1000  # + epoch
 
 
@@ -148,6 +137,10 @@ class LaP3Config:
             ``CMA_elitist``, plus-selection): better on BBOB's weakly structured multimodal
             and ill-conditioned functions, worse on f15-19 and on 100-D Levy (README,
             "Measured: BBOB"; docs/algorithm.md §6).
+        polish: Budget share of a final elitist CMA-ES run at the best sample
+            (:mod:`lap3.optimizers.polish`); it runs only when ``budget_hint`` is known. The
+            planning presets set 0 (measured without it).
+        budget_hint: The evaluation budget (:func:`lap3.minimize` and the planner set it).
         restrict_to_region: Reject candidates outside the leaf's region (LaMCTS); needs a
             latent computable from x.
         max_depth: Depth limit of the tree.
@@ -224,6 +217,8 @@ class LaP3Config:
     stall: int | None = None
     restart: str = "leaf"
     elitist: bool = False
+    polish: float = 0.35
+    budget_hint: int | None = None
     restrict_to_region: bool = False
     max_depth: int = 64
     max_leaves: int | None = None
@@ -257,13 +252,9 @@ class LaP3(Optimizer):
     """LaP3: MCTS over a learned latent partition, CMA-ES inside the selected region.
 
     Minimises. Pass per-sample ``features`` to :meth:`tell` (or return them from the objective
-    in :func:`lap3.minimize`) to partition on outcomes instead of x.
-
-    ``sampling_latent="realnvp"`` separates the sampling latent from the partition latent
-    (appendix F.7, table 19, "LaP3 -latent Phi_h"): a RealNVP flow z = h(x)
-    (:class:`lap3.latents.realnvp.RealNVP`) is trained ``flow_steps`` more Adam steps on the samples at
-    every rebuild, the inner sampler proposes in z and candidates are mapped back by
-    x = h^{-1}(z) (then clipped to a box). CMA-ES runs restart at each refit.
+    in :func:`lap3.minimize`) to partition on outcomes instead of x. With
+    ``sampling_latent="realnvp"`` (appendix F.7) the inner sampler proposes in a flow's latent
+    z = h(x), trained ``flow_steps`` more Adam steps at every rebuild; CMA-ES runs restart then.
     """
 
     name = "lap3"
@@ -330,6 +321,8 @@ class LaP3(Optimizer):
         self._tree_rows = np.zeros(0, dtype=np.intp)  # store row of each tree sample
         self._tree_best = -np.inf
         self.last_path: list[Node] = []
+        self._polish: Polish | None = None
+        self._polish_at = polish_start(c.budget_hint, c.polish)
 
     # -- tree ------------------------------------------------------------------------------
     def _needs_rebuild(self) -> bool:
@@ -399,6 +392,13 @@ class LaP3(Optimizer):
     # -- ask/tell --------------------------------------------------------------------------
     def _ask(self, n: int, tickets: IntArray) -> FloatArray:
         c = self.config
+        if self._polish_at is not None and self.n_told and tickets[0] >= self._polish_at:
+            if self._polish is None:  # the final phase (lap3.optimizers.polish)
+                self._polish = Polish(self.space, self.child_rng(_RNG_POLISH), self.best_x,
+                                      polish_step(self.space, self.sampler))
+            X, toks = self._polish.ask(n)
+            self._ticket_info.update((int(t), (-1, [], tok)) for t, tok in zip(tickets, toks, strict=True))
+            return X
         out: list[FloatArray] = []
         k = 0
         while k < n and self._init_given < c.n_init:  # step 1
@@ -484,6 +484,9 @@ class LaP3(Optimizer):
             if info is None:
                 continue
             epoch, path, tok = info
+            if epoch < 0 and self._polish is not None:  # a polish candidate
+                self._polish.tell([tok], np.array([float(v)]))
+                continue
             if epoch == self._epoch:
                 for node in path:  # step 5: credit the leaf and its ancestors
                     node.pending -= 1

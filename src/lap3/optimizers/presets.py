@@ -44,10 +44,10 @@ rho = 0.9 every method measured (LaP3, CEM, CMA-ES) solved all three navigation 
 PAPER_TEXT_LAP3: dict[str, Any] = dict(
     n_init=50, leaf_size=20, repartition_every=50, repartition_growth=0.0, cp=PAPER_CP_DEFAULT,
     ucb="sqrt", normalize=False, node_value="max", sigma_min=1.0, persist=False, sigma_mult=1.0,
-    first_from_prior=False, stall=0)
+    first_from_prior=False, stall=0, polish=0.0)
 """LaP3 as the paper describes it (appendix A, F.5): the tree, UCB and warm-started CMA-ES (the
-warm start's step unscaled, no run started at the prior, none retired: lap3's black-box
-defaults differ there)."""
+warm start's step unscaled, no run started at the prior, none retired, no final polish run:
+lap3's black-box defaults differ there)."""
 
 AUTHORS_CODE: dict[str, Any] = dict(
     leaf_size=21, warm_start="cma", grow_leaves=True, standardize=False, kmeans_restarts=10,

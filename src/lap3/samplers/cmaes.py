@@ -43,6 +43,17 @@ def batch_popsize(dim: int, batch: int, popsize: int | None = None) -> int:
     return b * max(1, int(round(default / b)))
 
 
+STALL_PER_DIM = 10
+"""The default retirement streak, per dimension: a run 10 D candidates without improvement
+retires (100 at D = 10, as chosen on BBOB; at D = 100 a fixed 100 retired runs still
+converging on Ackley, docs/algorithm.md §10)."""
+
+
+def resolve_stall(stall: int | None, dim: int) -> int:
+    """``stall``, or :data:`STALL_PER_DIM` x ``dim`` when it is None."""
+    return STALL_PER_DIM * int(dim) if stall is None else int(stall)
+
+
 class CMAStream:
     """One CMA-ES run whose candidates are asked and told in arbitrary batch sizes.
 

@@ -1,0 +1,111 @@
+"""LaP3's final elitist phase (lap3.optimizers.polish)."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+import lap3
+from lap3.optimizers.lap3 import LaP3, LaP3Config
+from lap3.optimizers.polish import BOX_STEP, PRIOR_STEP, polish_start, polish_step
+from lap3.space import Space
+
+from .conftest import assert_resumes_exactly
+
+
+def sphere(X: np.ndarray) -> np.ndarray:
+    return ((np.atleast_2d(X) - 0.3) ** 2).sum(axis=1)
+
+
+def test_polish_starts_after_its_share_of_the_budget() -> None:
+    assert polish_start(1000, 0.35) == 650
+    assert polish_start(200, 0.1) == 180
+    assert polish_start(None, 0.35) is None
+    assert polish_start(1000, 0.0) is None
+
+
+def test_step_is_the_best_live_runs_mean_std_else_a_share_of_the_box() -> None:
+    box = Space.box(np.zeros(3), np.array([1.0, 2.0, 3.0]))
+    def run(best: float, stds: list[float]) -> SimpleNamespace:
+        return SimpleNamespace(best_value=best, cma=SimpleNamespace(es=SimpleNamespace(
+            stds=np.array(stds))))
+
+    runs = {0: run(2.0, [9.0, 9.0]), 1: run(1.0, [0.1, 0.3])}
+    assert polish_step(box, SimpleNamespace(streams=runs)) == pytest.approx(0.2)
+    assert polish_step(box, SimpleNamespace(streams={})) == pytest.approx(BOX_STEP * 2.0)
+    assert polish_step(box, object()) == pytest.approx(BOX_STEP * 2.0)  # a sampler without runs
+    free = Space.gaussian(np.zeros(2), sigma0=2.0)
+    assert polish_step(free, object()) == pytest.approx(PRIOR_STEP * 2.0)
+
+
+def test_the_last_share_is_an_elitist_cma_es_around_the_best_point() -> None:
+    """Before 70 of 100 evaluations the tree proposes; from there one elitist pycma run whose
+    first generation is N(best, step^2 I), and the tree is no longer rebuilt."""
+    d = 10
+    space = Space.box(np.zeros(d), np.ones(d))
+    opt = LaP3(space, seed=1, config=LaP3Config(polish=0.3, budget_hint=100, n_init=20))
+    while opt.n_told < 70:
+        X = opt.ask(5)
+        opt.tell(X, sphere(X))
+    assert opt._polish is None
+    best, epoch = opt.best_x.copy(), opt._epoch
+    step = polish_step(space, opt.sampler)
+    X = opt.ask(10)
+    run = opt._polish
+    assert run is not None and run.run.es.opts["CMA_elitist"] is True
+    assert run.run.es.popsize == 10  # pycma's 4 + 3 ln D
+    Z = (X - best) / step
+    assert abs(Z.mean()) < 0.35 and 0.7 < Z.std() < 1.3
+    opt.tell(X, sphere(X))
+    while opt.n_told < 100:
+        X = opt.ask(5)
+        opt.tell(X, sphere(X))
+    assert opt._epoch == epoch
+    assert run.run.es.countevals == 30  # every polish candidate reached the run
+    assert opt.best_value <= sphere(best)[0]
+
+
+def test_minimize_tells_lap3_its_budget_and_polish_runs() -> None:
+    res = lap3.minimize(sphere, (np.zeros(4), np.ones(4)), 60, method="lap3", seed=0,
+                        batch_size=5, polish=0.5)
+    assert res.nfev == 60
+    assert res.optimizer.config.budget_hint == 60
+    run = res.optimizer._polish
+    assert run is not None
+    es = run.run.es  # the last 30 went to the run; pycma counts whole generations (8 at D=4)
+    assert es.popsize == 8 and es.countevals == 24
+
+
+def test_default_polishes_only_with_a_known_budget_and_presets_turn_it_off() -> None:
+    """The default spends 35 % on the polish run when the budget is known; ask/tell without a
+    budget never polishes, nor do LaMCTS and the paper's and the planning presets."""
+    from lap3.optimizers.lamcts import LaMCTSConfig
+    from lap3.optimizers.presets import lap3_options
+
+    assert LaP3Config().polish == 0.35 and LaMCTSConfig().polish == 0.0
+    assert polish_start(LaP3Config(budget_hint=200).budget_hint, LaP3Config().polish) == 130
+    opt = LaP3(Space.box(np.zeros(3), np.ones(3)), seed=0)
+    while opt.n_told < 80:
+        X = opt.ask(4)
+        opt.tell(X, sphere(X))
+    assert opt._polish is None
+    for family in ("nav", "minigrid", "compiler", "molecules", "control"):
+        for name in ("paper", "recommended"):
+            assert lap3_options(name, family).get("polish") == 0.0, (name, family)
+    assert lap3_options("paper", "synthetic")["polish"] == 0.0
+    assert "polish" not in lap3_options("recommended", "synthetic")
+
+
+def test_polish_resumes_exactly() -> None:
+    space = Space.box(np.zeros(3), np.ones(3))
+    assert_resumes_exactly("lap3", space, sphere, 30, q=3, polish=0.4, budget_hint=90, n_init=12)
+
+
+@pytest.mark.parametrize(("options", "match"), [({"polish": 1.0, "budget_hint": 10}, "polish"),
+                                                ({"polish": -0.1, "budget_hint": 10}, "polish"),
+                                                ({"budget_hint": 0}, "budget_hint")])
+def test_bad_polish_options_are_named(options: dict[str, float], match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        LaP3Config(**options)
