@@ -22,7 +22,7 @@ optimum, as COCO draws it. Records are appended to a JSON-lines file as runs fin
 interrupted run resumes.
 
 Methods: ``lap3`` (``lap3.minimize``'s default method and options; since 2026-12-25 with the
-final polish run, ``polish=0.35``), ``lap3-before`` (its defaults until 2026-12-24, written out:
+final polish run, ``polish=0.5``), ``lap3-before`` (its defaults until 2026-12-24, written out:
 50 initial samples, Cp 0.001, the first CMA-ES run warm-started in the best leaf with step
 multiplier 1, no retirement, no polish), ``lap3-turbo`` (its TuRBO inner solver, no polish),
 ``cma-ipop`` / ``cma-bipop`` (pycma's ``fmin2`` with 9 restarts, start uniform
@@ -30,7 +30,8 @@ in [-4, 4]^D, sigma0 2, box-bounded), ``ngopt`` (nevergrad's NGOpt, one ask at a
 ``optuna-cma`` (optuna's ``CmaEsSampler`` with IPOP restarts). ``--variant NAME=JSON`` adds a
 LaP3 label with its options, stored in each record, so a file's variants are reported and
 resumed by name. In ``bbob.jsonl``: ``lap3-nopolish`` (``{"polish": 0}``: the default of
-2026-12-24, whose records carried the label ``lap3`` until 2026-12-25), ``lap3-elitist``
+2026-12-24, whose records carried the label ``lap3`` until 2026-12-25), ``lap3-pol35``
+(``{"polish": 0.35}``: a shorter polish run), ``lap3-elitist``
 (``{"elitist": true}``), ``lap3-st5D`` (``{"stall_per_dim": 5}``), ``lap3-turbo-sk`` and
 ``lap3-turbo-warm-sk`` (TuRBO with scikit-learn's GP; ``-warm``: as it was until 2026-12-24). The
 variants measured before 2026-12-25 ran without the polish run, and their stored options say so

@@ -15,7 +15,8 @@ Labels beyond the registered methods: ``lap3-turbo`` (the TuRBO inner solver on 
 it was measured with; ``-warm``: TuRBO as it was until 2026-12-24, ``-fit``: its fresh GP fit
 without the restart designs), ``lap3-before`` (the black-box defaults until 2026-12-24) and
 ``lap3-elitist`` (the default of before 2026-12-25 with ``elitist=True``) and ``lap3-nopolish``
-(the default without its final polish run, ``polish=0``: the default until 2026-12-25).
+(the default without its final polish run, ``polish=0``: the default until 2026-12-25) and
+``lap3-pol35`` (a shorter polish run, the last 35 % of the budget).
 """
 
 from __future__ import annotations
@@ -51,6 +52,7 @@ LABELS: dict[str, tuple[str, dict[str, Any]]] = {  # extra labels: (method, opti
     "lap3-before": ("lap3", LAP3_BEFORE),
     "lap3-elitist": ("lap3", {"elitist": True, "polish": 0.0}),
     "lap3-nopolish": ("lap3", {"polish": 0.0}),
+    "lap3-pol35": ("lap3", {"polish": 0.35}),
 }
 
 

@@ -34,7 +34,7 @@ ACTIVE = {"persist": False, "cp": 0.5, "sigma_mult": 1.0, "first_from_prior": Fa
 """Options under which the tree steers the search: the paper's fresh warm-started CMA-ES per
 selection (the paper's step, multiplier 1; with ``persist`` runs start in the best leaf and
 never retire, as the paper's), a Cp at which the UCB explores, and no final polish run (it
-would spend the last 35 % outside the tree). Under the
+would spend the last half outside the tree). Under the
 defaults (Cp 0, a persistent CMA-ES run from the prior) most tree and UCB options leave such a
 short run bit-identical, so comparing them would test one configuration many times."""
 

@@ -79,13 +79,13 @@ def test_minimize_tells_lap3_its_budget_and_polish_runs() -> None:
 
 
 def test_default_polishes_only_with_a_known_budget_and_presets_turn_it_off() -> None:
-    """The default spends 35 % on the polish run when the budget is known; ask/tell without a
+    """The default spends half the budget on the polish run when the budget is known; ask/tell without a
     budget never polishes, nor do LaMCTS and the paper's and the planning presets."""
     from lap3.optimizers.lamcts import LaMCTSConfig
     from lap3.optimizers.presets import lap3_options
 
-    assert LaP3Config().polish == 0.35 and LaMCTSConfig().polish == 0.0
-    assert polish_start(LaP3Config(budget_hint=200).budget_hint, LaP3Config().polish) == 130
+    assert LaP3Config().polish == 0.5 and LaMCTSConfig().polish == 0.0
+    assert polish_start(LaP3Config(budget_hint=200).budget_hint, LaP3Config().polish) == 100
     opt = LaP3(Space.box(np.zeros(3), np.ones(3)), seed=0)
     while opt.n_told < 80:
         X = opt.ask(4)

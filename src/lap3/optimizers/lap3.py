@@ -217,7 +217,7 @@ class LaP3Config:
     stall: int | None = None
     restart: str = "leaf"
     elitist: bool = False
-    polish: float = 0.35
+    polish: float = 0.5
     budget_hint: int | None = None
     restrict_to_region: bool = False
     max_depth: int = 64

@@ -1,5 +1,5 @@
 """The final elitist phase of LaP3's black-box search (``polish``; lap3, not in the paper; the
-default since 2026-12-25 with f = 0.35, off in the paper's and the planning presets).
+default since 2026-12-25 with f = 0.5, off in the paper's and the planning presets).
 
 With ``polish=f`` and a known budget B (``budget_hint``, which :func:`lap3.minimize` fills in),
 LaP3 searches as usual for (1 - f) B evaluations and then spends the last f B on one elitist
