@@ -9,7 +9,7 @@ import pytest
 
 import lap3
 from lap3.optimizers.lap3 import LaP3, LaP3Config
-from lap3.optimizers.polish import BOX_STEP, PRIOR_STEP, polish_start, polish_step
+from lap3.optimizers.polish import BOX_STEP, PRIOR_STEP, polish_share, polish_start, polish_step
 from lap3.space import Space
 
 from .conftest import assert_resumes_exactly
@@ -79,13 +79,18 @@ def test_minimize_tells_lap3_its_budget_and_polish_runs() -> None:
 
 
 def test_default_polishes_only_with_a_known_budget_and_presets_turn_it_off() -> None:
-    """The default spends half the budget on the polish run when the budget is known; ask/tell without a
-    budget never polishes, nor do LaMCTS and the paper's and the planning presets."""
+    """The default spends half a known budget on the polish run with the CMA-ES sampler only;
+    ask/tell without a budget never polishes, nor do LaMCTS and the paper's and planning presets."""
     from lap3.optimizers.lamcts import LaMCTSConfig
     from lap3.optimizers.presets import lap3_options
 
-    assert LaP3Config().polish == 0.5 and LaMCTSConfig().polish == 0.0
-    assert polish_start(LaP3Config(budget_hint=200).budget_hint, LaP3Config().polish) == 100
+    assert LaP3Config().polish is None and LaMCTSConfig().polish == 0.0
+    assert polish_share(None, "cmaes") == 0.5 and polish_share(0.2, "cmaes") == 0.2
+    for other in ("categorical", "turbo", "uniform"):
+        assert polish_share(None, other) == 0.0 and polish_share(0.3, other) == 0.3
+    assert LaP3(Space.box(np.zeros(3), np.ones(3)), config=LaP3Config(budget_hint=200))._polish_at == 100
+    cat = LaP3Config(budget_hint=200, sampler="categorical", categories=3)
+    assert LaP3(Space.gaussian(np.zeros(6)), config=cat)._polish_at is None
     opt = LaP3(Space.box(np.zeros(3), np.ones(3)), seed=0)
     while opt.n_told < 80:
         X = opt.ask(4)

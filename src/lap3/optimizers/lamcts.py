@@ -25,7 +25,7 @@ class LaMCTSConfig(LaP3Config):
     stall: int | None = 0
     restrict_to_region: bool = True
     repartition_every: int = 20
-    polish: float = 0.0
+    polish: float | None = 0.0
 
 
 class LaMCTS(LaP3):

@@ -28,7 +28,7 @@ from lap3.base import IntArray, Optimizer
 from lap3.latents import LatentMap, make_latent
 from lap3.latents.realnvp import RealNVP
 from lap3.optimizers.lap3_checks import check_lap3_config
-from lap3.optimizers.polish import Polish, polish_start, polish_step
+from lap3.optimizers.polish import Polish, polish_share, polish_start, polish_step
 from lap3.partition.novelty import novelty_utility
 from lap3.partition.split import SplitConfig
 from lap3.partition.tree import Node, PartitionTree
@@ -134,12 +134,10 @@ class LaP3Config:
             (the leaf's warm start), ``"wide"`` (its mean, the prior's sigma0) or ``"prior"``
             (x0, sigma0).
         elitist: Persistent CMA-ES runs keep their best point in the selection (pycma's
-            ``CMA_elitist``, plus-selection): better on BBOB's weakly structured multimodal
-            and ill-conditioned functions, worse on f15-19 and on 100-D Levy (README,
-            "Measured: BBOB"; docs/algorithm.md §6).
-        polish: Budget share of a final elitist CMA-ES run at the best sample
-            (:mod:`lap3.optimizers.polish`); it runs only when ``budget_hint`` is known. The
-            planning presets set 0 (measured without it).
+            ``CMA_elitist``): worse on BBOB f15-19 and 100-D Levy (docs/algorithm.md §6).
+        polish: Budget share of a final elitist CMA-ES run at the best sample (None: 0.5 with
+            the CMA-ES sampler, else 0; :mod:`lap3.optimizers.polish`), when ``budget_hint``
+            is known. The planning presets set 0.
         budget_hint: The evaluation budget (:func:`lap3.minimize` and the planner set it).
         restrict_to_region: Reject candidates outside the leaf's region (LaMCTS); needs a
             latent computable from x.
@@ -217,7 +215,7 @@ class LaP3Config:
     stall: int | None = None
     restart: str = "leaf"
     elitist: bool = False
-    polish: float = 0.5
+    polish: float | None = None
     budget_hint: int | None = None
     restrict_to_region: bool = False
     max_depth: int = 64
@@ -322,7 +320,7 @@ class LaP3(Optimizer):
         self._tree_best = -np.inf
         self.last_path: list[Node] = []
         self._polish: Polish | None = None
-        self._polish_at = polish_start(c.budget_hint, c.polish)
+        self._polish_at = polish_start(c.budget_hint, polish_share(c.polish, c.sampler))
 
     # -- tree ------------------------------------------------------------------------------
     def _needs_rebuild(self) -> bool:

@@ -42,8 +42,8 @@ def check_lap3_config(cfg: LaP3Config) -> None:
         v = getattr(cfg, name)
         if not (isinstance(v, int | float) and np.isfinite(v) and v >= 0):
             raise ValueError(f"{name}: expected a finite number >= 0, got {v!r}")
-    if not (isinstance(cfg.polish, int | float) and 0 <= cfg.polish < 1):
-        raise ValueError(f"polish: expected a budget share in [0, 1), got {cfg.polish!r}")
+    if cfg.polish is not None and not (isinstance(cfg.polish, int | float) and 0 <= cfg.polish < 1):
+        raise ValueError(f"polish: expected a budget share in [0, 1) or None, got {cfg.polish!r}")
     if cfg.budget_hint is not None:
         pos_int("budget_hint", 1)
     for name in ("crossover", "shift", "suffix"):

@@ -1,5 +1,6 @@
 """The final elitist phase of LaP3's black-box search (``polish``; lap3, not in the paper; the
-default since 2026-12-25 with f = 0.5, off in the paper's and the planning presets).
+default since 2026-12-25 with f = 0.5 and the CMA-ES sampler, off in the paper's and the
+planning presets).
 
 With ``polish=f`` and a known budget B (``budget_hint``, which :func:`lap3.minimize` fills in),
 LaP3 searches as usual for (1 - f) B evaluations and then spends the last f B on one elitist
@@ -27,6 +28,20 @@ BOX_STEP = 0.02
 """Step size of a polish run with no live CMA-ES run, as a fraction of the box's mean width."""
 PRIOR_STEP = 0.1
 """The same on an unbounded space, as a fraction of sigma0."""
+
+
+DEFAULT_SHARE = 0.5
+"""The share of ``polish=None`` with the CMA-ES sampler (chosen on BBOB, docs/algorithm.md §6)."""
+
+
+def polish_share(polish: float | None, sampler: str) -> float:
+    """The budget share of the polish run: ``polish`` as given, or for None
+    :data:`DEFAULT_SHARE` with the CMA-ES sampler and 0 with the others (on the categorical
+    sampler's argmax logits a Gaussian step around the best plan changes nothing; TuRBO and
+    uniform sampling were not measured with it)."""
+    if polish is None:
+        return DEFAULT_SHARE if sampler == "cmaes" else 0.0
+    return float(polish)
 
 
 def polish_start(total: int | None, fraction: float) -> int | None:
