@@ -11,7 +11,7 @@ from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
 
 from lap3.samplers.gp import MaternGP, matern52
-from lap3.samplers.turbo import _FRESH_ITERS, _REFERENCE_NOISE, _default_kernel, _TwoStartLBFGS
+from lap3.samplers.turbo import _FRESH_ITERS, _REFERENCE_NOISE, _default_gp, _TwoStartLBFGS
 
 
 def _sklearn(d: int) -> GaussianProcessRegressor:
@@ -38,7 +38,7 @@ def test_matern52_by_hand():
 
 
 def test_default_hyperparameters_are_turbos():
-    gp = _default_kernel(3, *_REFERENCE_NOISE)
+    gp = _default_gp(3, *_REFERENCE_NOISE)
     assert np.allclose(np.exp(gp.theta), [1.0, 0.5, 0.5, 0.5, 0.005])
     assert np.allclose(np.exp(gp.bounds[[0, 1, -1]]), [(0.05, 20.0), (0.005, 2.0), (5e-4, 0.2)])
     assert np.allclose(_sklearn(3).kernel.theta, gp.theta)
@@ -49,7 +49,7 @@ def test_default_hyperparameters_are_turbos():
 def test_likelihood_and_gradient_equal_sklearns(n, d):
     U, y = _data(n, d)
     ref = _sklearn(d).fit(U, y)
-    gp = _default_kernel(d, *_REFERENCE_NOISE).fit(U, y)
+    gp = _default_gp(d, *_REFERENCE_NOISE).fit(U, y)
     rng = np.random.default_rng(1)
     for _ in range(3):
         theta = gp.theta + 0.5 * rng.standard_normal(gp.theta.size)
@@ -62,7 +62,7 @@ def test_likelihood_and_gradient_equal_sklearns(n, d):
 def test_gradient_equals_finite_differences():
     """An oracle independent of scikit-learn: central differences of the likelihood."""
     U, y = _data(20, 4, seed=2)
-    gp = _default_kernel(4, *_REFERENCE_NOISE).fit(U, y)
+    gp = _default_gp(4, *_REFERENCE_NOISE).fit(U, y)
     theta = gp.theta + np.array([0.3, -0.2, 0.4, 0.1, -0.5, 1.0])
     _, grad = gp.log_marginal_likelihood(theta, eval_gradient=True)
     h = 1e-6
@@ -84,7 +84,7 @@ def test_fit_and_posterior_equal_sklearns():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
         ref.fit(U, y)
-    gp = _default_kernel(d, *_REFERENCE_NOISE).fit(U, y, _TwoStartLBFGS(start, _FRESH_ITERS))
+    gp = _default_gp(d, *_REFERENCE_NOISE).fit(U, y, _TwoStartLBFGS(start, _FRESH_ITERS))
     assert np.allclose(gp.theta, ref.kernel_.theta, atol=1e-6)
     assert gp.lml_value == pytest.approx(ref.log_marginal_likelihood_value_, rel=1e-9)
     C = np.random.default_rng(4).random((40, d))
@@ -99,7 +99,7 @@ def test_fit_and_posterior_equal_sklearns():
 def test_posterior_interpolates_training_points():
     """With little noise the mean passes (almost) through the targets, in their units."""
     U, y = _data(15, 2, seed=5)
-    gp = _default_kernel(2, 1e-6, (1e-6, 1e-6)).fit(U, y)
+    gp = _default_gp(2, 1e-6, (1e-6, 1e-6)).fit(U, y)
     assert np.allclose(gp.predict(U), y, atol=1e-3 * np.ptp(y))
 
 

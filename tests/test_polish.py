@@ -54,8 +54,8 @@ def test_the_last_share_is_an_elitist_cma_es_around_the_best_point() -> None:
     step = polish_step(space, opt.sampler)
     X = opt.ask(10)
     run = opt._polish
-    assert run is not None and run.run.es.opts["CMA_elitist"] is True
-    assert run.run.es.popsize == 10  # pycma's 4 + 3 ln D
+    assert run is not None and run.es.opts["CMA_elitist"] is True
+    assert run.es.popsize == 10  # pycma's 4 + 3 ln D
     Z = (X - best) / step
     assert abs(Z.mean()) < 0.35 and 0.7 < Z.std() < 1.3
     opt.tell(X, sphere(X))
@@ -63,7 +63,7 @@ def test_the_last_share_is_an_elitist_cma_es_around_the_best_point() -> None:
         X = opt.ask(5)
         opt.tell(X, sphere(X))
     assert opt._epoch == epoch
-    assert run.run.es.countevals == 30  # every polish candidate reached the run
+    assert run.es.countevals == 30  # every polish candidate reached the run
     assert opt.best_value <= sphere(best)[0]
 
 
@@ -74,7 +74,7 @@ def test_minimize_tells_lap3_its_budget_and_polish_runs() -> None:
     assert res.optimizer.config.budget_hint == 60
     run = res.optimizer._polish
     assert run is not None
-    es = run.run.es  # the last 30 went to the run; pycma counts whole generations (8 at D=4)
+    es = run.es  # the last 30 went to the run; pycma counts whole generations (8 at D=4)
     assert es.popsize == 8 and es.countevals == 24
 
 

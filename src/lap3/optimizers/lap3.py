@@ -28,7 +28,7 @@ from lap3.base import IntArray, Optimizer
 from lap3.latents import LatentMap, make_latent
 from lap3.latents.realnvp import RealNVP
 from lap3.optimizers.lap3_checks import check_lap3_config
-from lap3.optimizers.polish import Polish, polish_share, polish_start, polish_step
+from lap3.optimizers.polish import polish_run, polish_share, polish_start, polish_step
 from lap3.partition.novelty import novelty_utility
 from lap3.partition.split import SplitConfig
 from lap3.partition.tree import Node, PartitionTree
@@ -43,7 +43,7 @@ from lap3.samplers import (
     TuRBOSampler,
     UniformSampler,
 )
-from lap3.samplers.cmaes import resolve_stall
+from lap3.samplers.cmaes import CMAStream, resolve_stall
 from lap3.samplers.noise import sequence_noise
 from lap3.space import FloatArray
 
@@ -319,7 +319,7 @@ class LaP3(Optimizer):
         self._tree_rows = np.zeros(0, dtype=np.intp)  # store row of each tree sample
         self._tree_best = -np.inf
         self.last_path: list[Node] = []
-        self._polish: Polish | None = None
+        self._polish: CMAStream | None = None
         self._polish_at = polish_start(c.budget_hint, polish_share(c.polish, c.sampler))
 
     # -- tree ------------------------------------------------------------------------------
@@ -392,8 +392,8 @@ class LaP3(Optimizer):
         c = self.config
         if self._polish_at is not None and self.n_told and tickets[0] >= self._polish_at:
             if self._polish is None:  # the final phase (lap3.optimizers.polish)
-                self._polish = Polish(self.space, self.child_rng(_RNG_POLISH), self.best_x,
-                                      polish_step(self.space, self.sampler))
+                self._polish = polish_run(self.space, self.child_rng(_RNG_POLISH), self.best_x,
+                                          polish_step(self.space, self.sampler))
             X, toks = self._polish.ask(n)
             self._ticket_info.update((int(t), (-1, [], tok)) for t, tok in zip(tickets, toks, strict=True))
             return X

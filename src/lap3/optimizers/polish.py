@@ -63,29 +63,13 @@ def polish_step(space: Space, sampler: Any) -> float:
     return PRIOR_STEP * float(np.mean(space.sigma0))
 
 
-class Polish:
-    """The elitist CMA-ES run of the final phase, asked and told in any batch sizes.
-
-    Args:
-        space: The search space.
-        rng: Its random stream (a child stream of the optimiser's).
-        x: The best sample, where the run starts.
-        sigma: Its initial step size.
-    """
-
-    def __init__(self, space: Space, rng: np.random.Generator, x: FloatArray | None,
-                 sigma: float) -> None:
-        if x is None:
-            raise ValueError("polish: no sample told yet to start from")
-        if not (math.isfinite(sigma) and sigma > 0):
-            sigma = BOX_STEP
-        self.run = CMAStream(np.asarray(x, dtype=float), sigma, rng, space,
-                             options={"CMA_elitist": True})
-
-    def ask(self, n: int) -> tuple[FloatArray, list[tuple[int, int]]]:
-        """``n`` candidates and their tokens."""
-        return self.run.ask(n)
-
-    def tell(self, tokens: list[tuple[int, int]], values: FloatArray) -> None:
-        """Their values (minimised)."""
-        self.run.tell(tokens, np.asarray(values, dtype=float))
+def polish_run(space: Space, rng: np.random.Generator, x: FloatArray | None,
+               sigma: float) -> CMAStream:
+    """The elitist CMA-ES run of the final phase, started at the best sample ``x`` with step
+    ``sigma`` (:data:`BOX_STEP` if that is not a positive number), on its own random stream;
+    asked and told in any batch sizes."""
+    if x is None:
+        raise ValueError("polish: no sample told yet to start from")
+    if not (math.isfinite(sigma) and sigma > 0):
+        sigma = BOX_STEP
+    return CMAStream(np.asarray(x, dtype=float), sigma, rng, space, options={"CMA_elitist": True})

@@ -44,6 +44,11 @@ def _sqdist(A: FloatArray, B: FloatArray) -> FloatArray:
     return np.maximum(d2, 0.0)
 
 
+def _lml(L: Any, alpha: FloatArray, y: FloatArray) -> float:
+    """Log marginal likelihood from the Cholesky factor L of the covariance and alpha = K^-1 y."""
+    return -0.5 * float(y @ alpha) - float(np.log(np.diag(L)).sum()) - 0.5 * y.size * _LOG_2PI
+
+
 def matern52(d2: FloatArray) -> tuple[FloatArray, FloatArray]:
     """Matern 5/2 correlation at squared scaled distances ``d2``, and (1 + sqrt5 r) exp(-sqrt5 r),
     the factor of its derivative: d k / d log l_d = 5/3 (1 + sqrt5 r) exp(-sqrt5 r) D_d for
@@ -80,13 +85,10 @@ class MaternGP:
         """Log marginal likelihood of the standardised training targets at ``theta``, and its
         gradient with respect to ``theta`` (zeros unless ``eval_gradient``; -inf and zeros where
         the covariance is not positive definite, as scikit-learn)."""
-        X, y = self._X, self._y
+        y = self._y
         n = y.size
         c, noise = math.exp(theta[0]), math.exp(theta[-1])
-        Z = _scaled(X, theta)
-        d2 = _sqdist(Z, Z)
-        np.fill_diagonal(d2, 0.0)
-        k, base = matern52(d2)
+        Z, k, base = self._train_corr(theta)
         K = c * k
         K[np.diag_indices(n)] += noise + _JITTER
         try:
@@ -94,7 +96,7 @@ class MaternGP:
         except np.linalg.LinAlgError:
             return -math.inf, np.zeros_like(theta)
         alpha = cho_solve((L, True), y)
-        lml = -0.5 * float(y @ alpha) - float(np.log(np.diag(L)).sum()) - 0.5 * n * _LOG_2PI
+        lml = _lml(L, alpha, y)
         grad = np.zeros_like(theta)
         if eval_gradient:
             W = np.outer(alpha, alpha) - cho_solve((L, True), np.eye(n))
@@ -124,15 +126,21 @@ class MaternGP:
         self._factor()
         return self
 
+    def _train_corr(self, theta: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """The training points' scaled coordinates, their Matern correlations and the
+        derivative factor (:func:`matern52`) at ``theta``."""
+        Z = _scaled(self._X, theta)
+        d2 = _sqdist(Z, Z)
+        np.fill_diagonal(d2, 0.0)
+        k, base = matern52(d2)
+        return Z, k, base
+
     def _factor(self) -> None:
         """The training Cholesky factor at ``theta`` (more noise if it is not positive
         definite)."""
         n = self._y.size
         c, noise = math.exp(self.theta[0]), math.exp(self.theta[-1])
-        Z = _scaled(self._X, self.theta)
-        d2 = _sqdist(Z, Z)
-        np.fill_diagonal(d2, 0.0)
-        K = c * matern52(d2)[0]
+        K = c * self._train_corr(self.theta)[1]
         extra = 0.0
         for _ in range(8):
             try:
@@ -143,7 +151,8 @@ class MaternGP:
         else:  # pragma: no cover - hopeless
             raise np.linalg.LinAlgError("GP covariance is not positive definite")
         self._alpha = cho_solve((self._L, True), self._y)
-        self.lml_value = self.log_marginal_likelihood(self.theta)[0]
+        # the likelihood at theta: from this factor, unless it needed more noise (then -inf)
+        self.lml_value = _lml(self._L, self._alpha, self._y) if extra == 0.0 else -math.inf
 
     def predict(self, C: FloatArray, return_cov: bool = False) -> Any:
         """Posterior mean at ``C`` (m, D) in the targets' units, and with ``return_cov`` the

@@ -53,7 +53,7 @@ FITS = ("fresh", "warm")
 """The GP hyperparameter fits of :class:`TuRBOSampler`."""
 
 
-def _default_kernel(d: int, noise: float = 1e-3,
+def _default_gp(d: int, noise: float = 1e-3,
                     noise_bounds: tuple[float, float] = (1e-6, 0.1)) -> MaternGP:
     """TuRBO's GP: output scale 1 in [0.05, 20], ARD Matern 5/2 length scales 0.5 in [0.005, 2]
     (unit cube), noise in ``noise_bounds`` (standardised targets). TuRBO-1's authors' code sets
@@ -103,7 +103,7 @@ class _Region:
     batches: dict[int, list[tuple[float, int]]] = field(default_factory=dict)  # (value, row)
     sizes: dict[int, int] = field(default_factory=dict)  # batch -> candidates handed out
     buffer: deque[tuple[FloatArray, int, int]] = field(default_factory=deque)
-    kernel: FloatArray | None = None  # the last fit's log hyperparameters (``fit="warm"``)
+    theta: FloatArray | None = None  # the last fit's log hyperparameters (``fit="warm"``)
     since_fit: int = 0
     succ: int = 0
     fail: int = 0
@@ -299,19 +299,19 @@ class TuRBOSampler:
     def _fit(self, region: _Region, U: FloatArray, y: FloatArray) -> MaternGP:
         d = U.shape[1]
         if self.fit == "fresh":  # every batch, from the reference's initial values alone
-            gp = _default_kernel(d, *_REFERENCE_NOISE)
+            gp = _default_gp(d, *_REFERENCE_NOISE)
             refit = False
             optimizer: _TwoStartLBFGS | None = _TwoStartLBFGS(gp.theta, _FRESH_ITERS)
         else:
-            refit = region.kernel is None or region.since_fit >= self.refit_every
-            gp = _default_kernel(d)
+            refit = region.theta is None or region.since_fit >= self.refit_every
+            gp = _default_gp(d)
             default = gp.theta.copy()
-            if region.kernel is not None:
-                gp.theta = region.kernel.copy()
+            if region.theta is not None:
+                gp.theta = region.theta.copy()
             optimizer = _TwoStartLBFGS(default) if refit else None
         gp.fit(U, y, optimizer)
         if refit:
-            region.kernel = gp.theta.copy()
+            region.theta = gp.theta.copy()
             region.since_fit = 0
         return gp
 
