@@ -38,7 +38,8 @@ METHODS = ("lap3", "lap3-paper", "cem", "cmaes", "random", "random-s8", "lamcts"
 optimiser options without the novelty bonus and with 50 initial samples and rebuilds every 50
 evaluations (the preset until 2026-12-24, which the older records measured; the recommended
 preset now is ``lap3-ar-strict-nov4`` from 500 rollouts on and ``lap3-ar-i20-r20-strict-nov2`` at
-200, :func:`lap3.optimizers.presets.nav_schedule`), ``lap3-paper`` the authors'.
+200, :func:`lap3.optimizers.presets.nav_schedule`, with ``-ar95`` on FourRooms below 500,
+:func:`lap3.optimizers.presets.nav_action_corr`), ``lap3-paper`` the authors'.
 Suffixes: ``-ar`` searches AR(1)-correlated action coordinates
 (rho = AR_RHO, :class:`lap3.planning.action_noise.AR1Actions`), ``-s<sigma>`` sets CEM/CMA-ES's sigma,
 ``-pos`` partitions on the agent's positions instead of the CNN; ``-mean``, ``-nolatent``,
@@ -52,7 +53,9 @@ B.5; with ``-L<n>``); ``-nogrow``, ``-recomb``, ``-stdsplit``, ``-ge20``, ``-bat
 sets the noise colour of iCEM's samples and of LaP3's initial design and warm starts, ``-p<n>``
 the population of CEM, iCEM and MPPI, ``-ar<digits>`` the correlation (``-ar95``: rho 0.95), and
 ``-i<n>`` and ``-r<n>`` LaP3's initial samples and evaluations between rebuilds, ``-nov<w>`` its
-novelty bonus (:mod:`lap3.partition.novelty`), ``-turbo`` its
+novelty bonus (:mod:`lap3.partition.novelty`), ``-k<n>`` LaP3's candidates per ask,
+``-<field>=<JSON>`` any other :class:`lap3.optimizers.lap3.LaP3Config` field (``-top_k=10``),
+``-turbo`` its
 TuRBO inner solver (table 21, also ``lamcts-turbo``; ``-turbowarm``: TuRBO as it was until
 2026-12-24, warm GP refits and restarts at the leaf's best point). ``random`` is
 the authors' random shooting (actions from N(0, 1)), ``random-s8`` the same from N(0, 8^2)."""
@@ -135,6 +138,10 @@ def method_options(label: str, task: str) -> tuple[str, dict[str, Any], str, flo
                 opts["novelty"] = float(m[3:])  # the novelty bonus (lap3.partition.novelty)
             elif m.startswith("r") and m[1:].isdigit():
                 opts["repartition_every"] = int(m[1:])
+            elif m.startswith("k") and m[1:].isdigit():
+                batch = int(m[1:])  # candidates per ask
+            elif "=" in m:
+                opts.update(_field(label, m))
             elif not _generic(m):
                 raise ValueError(f"label {label!r}: unknown modifier {m!r} for lap3")
         if "nolatent" in mods:
@@ -153,6 +160,22 @@ def method_options(label: str, task: str) -> tuple[str, dict[str, Any], str, flo
         elif not _generic(m):
             raise ValueError(f"label {label!r}: unknown modifier {m!r} for {base}")
     return base, opts, "none", rho, BATCH, task_opts
+
+
+def _field(label: str, mod: str) -> dict[str, Any]:
+    """A ``<LaP3Config field>=<JSON value>`` modifier (``top_k=10``, ``sigma_mult=0.67``)."""
+    import dataclasses
+    import json
+
+    from lap3.optimizers.lap3 import LaP3Config
+
+    key, _, raw = mod.partition("=")
+    if key not in {f.name for f in dataclasses.fields(LaP3Config)}:
+        raise ValueError(f"label {label!r}: {key!r} is not a LaP3Config field")
+    try:
+        return {key: json.loads(raw)}
+    except json.JSONDecodeError:
+        raise ValueError(f"label {label!r}: the value of {key!r} is not JSON: {raw!r}") from None
 
 
 def _generic(mod: str) -> bool:

@@ -71,16 +71,19 @@ def test_a_mistyped_label_is_refused_not_run_under_a_new_name(label: str) -> Non
         bench_nav.method_options(label, "MazeS4")
 
 
-@pytest.mark.parametrize(("label", "budget"), [("lap3-ar-strict-nov4", 2000), ("lap3-ar-strict-nov4", 500),
-                                             ("lap3-ar-i20-r20-strict-nov2", 200)])
-def test_the_navigation_label_with_the_novelty_bonus_is_the_recommended_preset(label: str,
-                                                                             budget: int) -> None:
-    """The §1 rows' labels run what preset='recommended' runs on navigation at their budget;
-    ``lap3-ar-strict`` keeps measuring the preset before its novelty bonus (the older records)."""
+@pytest.mark.parametrize(("label", "budget", "task"), [
+    ("lap3-ar-strict-nov4", 2000, "MazeS4"), ("lap3-ar-strict-nov4", 500, "MazeS4"),
+    ("lap3-ar-i20-r20-strict-nov2", 200, "MazeS4"), ("lap3-ar-strict-nov4", 500, "FourRooms"),
+    ("lap3-ar95-i20-r20-strict-nov2", 200, "FourRooms")])
+def test_the_navigation_label_with_the_novelty_bonus_is_the_recommended_preset(
+        label: str, budget: int, task: str) -> None:
+    """The §1 rows' labels run what preset='recommended' runs on navigation at their budget
+    (on FourRooms below 500 rollouts with rho 0.95); ``lap3-ar-strict`` keeps measuring the
+    preset before its novelty bonus (the older records)."""
     from lap3.optimizers.presets import preset
 
-    rec = preset("recommended", "lap3", "nav", "MazeS4", budget)
-    method, opts, latent, rho, batch, task_opts = bench_nav.method_options(label, "MazeS4")
+    rec = preset("recommended", "lap3", "nav", task, budget)
+    method, opts, latent, rho, batch, task_opts = bench_nav.method_options(label, task)
     assert (method, opts, rho, task_opts) == ("lap3", rec.method, rec.planner["action_corr"], rec.task)
     assert latent == "cnn" and rec.method["novelty"] == (4.0 if budget >= 500 else 2.0)
     before = bench_nav.method_options("lap3-ar-strict", "MazeS4")[1]
@@ -94,6 +97,13 @@ def test_every_label_of_the_new_tables_parses() -> None:
                   "icem-b1-s8-p100-strict", "mppi-ar-s4-p50-strict", "lap3-paper-cp4", "random-s8"):
         bench_nav.method_options(label, "MazeS4")
     assert bench_nav.method_options("lap3-ar95-strict", "MazeS4")[3] == 0.95
+    _, opts, _, _, batch, _ = bench_nav.method_options("lap3-ar-strict-k10-top_k=10-polish=0.25",
+                                                        "MazeS4")
+    assert (batch, opts["top_k"], opts["polish"]) == (10, 10, 0.25)
+    with pytest.raises(ValueError, match="not a LaP3Config field"):
+        bench_nav.method_options("lap3-ar-strict-topk=10", "MazeS4")
+    with pytest.raises(ValueError, match="not JSON"):
+        bench_nav.method_options("lap3-ar-strict-top_k=ten", "MazeS4")
     warm = bench_nav.method_options("lap3-ar-turbowarm-strict", "MazeS4")
     assert {"sampler": "turbo", "turbo_fit": "warm", "turbo_restart_design": 0}.items() <= \
         warm[1].items()

@@ -117,6 +117,31 @@ def test_the_recommended_navigation_preset_rebuilds_sooner_below_500_rollouts(
     assert preset("paper", "lap3", "nav", "MazeS3", 200).method["n_init"] == 50
 
 
+@pytest.mark.parametrize(("task", "budget", "rho"), [
+    ("FourRooms", 200, 0.95), ("FourRooms", 499, 0.95), ("FourRooms", 500, 0.9),
+    ("FourRooms", None, 0.9), ("MazeS3", 200, 0.9), ("SelectObj", 100, 0.9)])
+def test_the_recommended_navigation_preset_correlates_fourrooms_more_below_500(
+        task: str, budget: int | None, rho: float) -> None:
+    """LaP3's action correlation: 0.95 on FourRooms below 500 rollouts, 0.9 elsewhere; the
+    peers and PETS navigation keep 0.9."""
+    assert preset("recommended", "lap3", "nav", task, budget).planner == {"action_corr": rho}
+    assert preset("recommended", "mppi", "nav", task, budget).planner == {"action_corr": 0.9}
+    assert preset("recommended", "lap3", "pets-nav", f"pets-{task}", budget).planner == {
+        "action_corr": 0.9}
+
+
+def test_run_episode_plans_fourrooms_with_the_presets_correlation() -> None:
+    """The preset's run is the run with its options written out (rho 0.95 at 40 rollouts), and
+    not the one with rho 0.9."""
+    ep = run_episode("FourRooms", "lap3", preset="recommended", budget=40, seed=3)
+    p = preset("recommended", "lap3", "nav", "FourRooms", 40)
+    runs = {rho: run_episode("FourRooms", "lap3", preset=None, budget=40, seed=3,
+                             options={**p.method, "action_corr": rho}, task_options=p.task)
+            for rho in (0.95, 0.9)}
+    assert ep.metrics["return"] == runs[0.95].metrics["return"]
+    assert ep.metrics["return"] != runs[0.9].metrics["return"]
+
+
 def test_run_episode_gives_the_recommended_navigation_preset_its_budget() -> None:
     ep = run_episode("MazeS3", "lap3", preset="recommended", budget=40, seed=1)
     assert (ep.options["n_init"], ep.options["repartition_every"], ep.nfev) == (20, 20, 40)

@@ -41,6 +41,14 @@ preset (:class:`lap3.planning.action_noise.AR1Actions`). With white-noise coordi
 paper's) a random plan is a random walk that rarely leaves the start's neighbourhood; with
 rho = 0.9 every method measured (LaP3, CEM, CMA-ES) solved all three navigation tasks."""
 
+NAV_ACTION_CORR_BELOW_500: dict[str, float] = {"FourRooms": 0.95}
+"""The recommended LaP3's correlation on the navigation tasks where it differs from
+:data:`ACTION_CORR` below 500 rollouts (:func:`nav_action_corr`). FourRooms' open rooms reward
+long straight runs: on 256 tuning seeds (2000-2255) at 200 rollouts rho 0.95 solved 5.5 +- 2.6
+% more layouts than 0.9 (0.97: +1.2, 0.99: -5.9, 0.8: -22.3), while on MazeS3 and MazeS4 it
+lost 11.3 +- 3.1 and 10.5 +- 2.8 (README, "Measured: navigation against tuned iCEM and
+MPPI"). At 500 rollouts the two are level on FourRooms (-0.4 +- 1.3), so 0.9 stays there."""
+
 PAPER_TEXT_LAP3: dict[str, Any] = dict(
     n_init=50, leaf_size=20, repartition_every=50, repartition_growth=0.0, cp=PAPER_CP_DEFAULT,
     ucb="sqrt", normalize=False, node_value="max", sigma_min=1.0, persist=False, sigma_mult=1.0,
@@ -186,6 +194,15 @@ def _check_family(family: str) -> str:
     return family
 
 
+def nav_action_corr(task: str | None, budget: int | None) -> float:
+    """The recommended LaP3's action correlation on navigation task ``task`` with ``budget``
+    rollouts (``None``: the default 2000): :data:`ACTION_CORR`, or
+    :data:`NAV_ACTION_CORR_BELOW_500`'s value below 500 rollouts."""
+    if budget is not None and int(budget) < 500:
+        return NAV_ACTION_CORR_BELOW_500.get(task or "", ACTION_CORR)
+    return ACTION_CORR
+
+
 def lap3_options(name: str, family: str = "synthetic", task: str | None = None,
                  budget: int | None = None) -> dict[str, Any]:
     """LaP3's options under preset ``name`` for a task family (and task, for Cp; and the budget,
@@ -277,7 +294,8 @@ def preset(name: str, method: str, family: str = "synthetic", task: str | None =
     if family == "minigrid" and method == "lap3" and name == "recommended":
         task_opts["latent"] = "state"  # the state latent (lap3.latents.grid_state)
     if family in ("nav", "pets-nav") and name == "recommended":
-        planner = {"action_corr": ACTION_CORR}
+        corr = nav_action_corr(task, budget) if (method, family) == ("lap3", "nav") else ACTION_CORR
+        planner = {"action_corr": corr}
         task_opts["success"] = "strict"
     if name == "paper" and method == "lap3" and family in ("nav", "minigrid", "compiler", "molecules"):
         planner = dict(PAPER_PLANNER)
