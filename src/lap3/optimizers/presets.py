@@ -41,6 +41,11 @@ preset (:class:`lap3.planning.action_noise.AR1Actions`). With white-noise coordi
 paper's) a random plan is a random walk that rarely leaves the start's neighbourhood; with
 rho = 0.9 every method measured (LaP3, CEM, CMA-ES) solved all three navigation tasks."""
 
+NAV_SMALL_BUDGET = 500
+"""Below this many rollouts the recommended navigation preset switches to its small-budget
+settings: sooner rebuilds and the lighter novelty weight (:func:`nav_schedule`), and FourRooms'
+stronger action correlation (:func:`nav_action_corr`)."""
+
 NAV_ACTION_CORR_BELOW_500: dict[str, float] = {"FourRooms": 0.95}
 """The recommended LaP3's correlation on the navigation tasks where it differs from
 :data:`ACTION_CORR` below 500 rollouts (:func:`nav_action_corr`). FourRooms' open rooms reward
@@ -142,7 +147,7 @@ def nav_schedule(budget: int | None) -> dict[str, Any]:
     success on MazeS3 and MazeS4 (tuning seeds 100-163; level on the other three tasks)."""
     lo, hi = NAV_FIRST_REBUILD
     first = hi if budget is None else max(lo, min(hi, int(budget) // 10))
-    weight = NAV_NOVELTY[1] if first >= hi else NAV_NOVELTY[0]
+    weight = NAV_NOVELTY[0] if _small_nav_budget(budget) else NAV_NOVELTY[1]
     return {"n_init": first, "repartition_every": first, "novelty": weight}
 
 
@@ -198,9 +203,14 @@ def nav_action_corr(task: str | None, budget: int | None) -> float:
     """The recommended LaP3's action correlation on navigation task ``task`` with ``budget``
     rollouts (``None``: the default 2000): :data:`ACTION_CORR`, or
     :data:`NAV_ACTION_CORR_BELOW_500`'s value below 500 rollouts."""
-    if budget is not None and int(budget) < 500:
+    if _small_nav_budget(budget):
         return NAV_ACTION_CORR_BELOW_500.get(task or "", ACTION_CORR)
     return ACTION_CORR
+
+
+def _small_nav_budget(budget: int | None) -> bool:
+    """Whether ``budget`` rollouts (``None``: the default 2000) are below :data:`NAV_SMALL_BUDGET`."""
+    return budget is not None and int(budget) < NAV_SMALL_BUDGET
 
 
 def lap3_options(name: str, family: str = "synthetic", task: str | None = None,
