@@ -42,7 +42,8 @@ preset now is ``lap3-ar-strict-nov4`` from 500 rollouts on and ``lap3-ar-i20-r20
 :func:`lap3.optimizers.presets.nav_action_corr`), ``lap3-paper`` the authors'.
 Suffixes: ``-ar`` searches AR(1)-correlated action coordinates
 (rho = AR_RHO, :class:`lap3.planning.action_noise.AR1Actions`), ``-s<sigma>`` sets CEM/CMA-ES's sigma,
-``-pos`` partitions on the agent's positions instead of the CNN; ``-mean``, ``-nolatent``,
+``-pos`` partitions on the agent's positions instead of the CNN, ``-end`` on where each rollout
+ends; ``-mean``, ``-nolatent``,
 ``-notree``, ``-noucb`` are LaP3's ablations of table 7, ``-cp<c>`` sets Cp (table 11),
 ``-L<n>`` caps the tree at n leaves and ``-dil`` splits the most diluted leaf first (appendix
 B.5; with ``-L<n>``); ``-nogrow``, ``-recomb``, ``-stdsplit``, ``-ge20``, ``-batch20`` and
@@ -100,7 +101,7 @@ def method_options(label: str, task: str) -> tuple[str, dict[str, Any], str, flo
         paper = "paper" in mods
         p = preset("paper" if paper else "recommended", "lap3", "nav", task)
         opts = {**p.method, "novelty": 0.0}  # the preset until 2026-12-24 (no budget: 50 initial)
-        latent = "positions" if "pos" in mods else p.task.get("latent", "cnn")
+        latent = "positions" if "pos" in mods else "end" if "end" in mods else p.task.get("latent", "cnn")
         batch = int(p.planner.get("batch_size", BATCH))
         for m in mods:  # table 7's ablations, table 11's Cp, the authors' code choices
             if m in ABLATIONS:
@@ -180,7 +181,7 @@ def _field(label: str, mod: str) -> dict[str, Any]:
 
 def _generic(mod: str) -> bool:
     """Whether a label modifier applies to any method (read before the method's own)."""
-    return mod in ("ar", "strict", "paper", "pos") or (mod.startswith("ar") and mod[2:].isdigit())
+    return mod in ("ar", "strict", "paper", "pos", "end") or (mod.startswith("ar") and mod[2:].isdigit())
 
 
 def one(task: str, label: str, seed: int, budget: int = BUDGET) -> dict[str, Any]:

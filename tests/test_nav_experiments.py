@@ -32,6 +32,10 @@ def test_objective_shapes_and_latents(task: str, horizon: int) -> None:
     assert np.isclose(one[0], returns[2]) and np.allclose(f1[0], feats[2], atol=1e-4)
     pos_ret, pos_f = make_task(task, 3, latent="positions")(X)
     assert np.array_equal(pos_ret, returns) and pos_f is not None and pos_f.shape[0] == 5
+    end_ret, end_f = make_task(task, 3, latent="end")(X)  # where each rollout ends
+    assert np.array_equal(end_ret, returns) and end_f is not None and end_f.shape == (5, 2)
+    for i in (0, 3):
+        assert np.allclose(end_f[i], obj.path(X[i])[-1])
     none_ret, none_f = make_task(task, 3, latent="none")(X)
     assert np.array_equal(none_ret, returns) and none_f is None
     out = obj.outcome(X[0])

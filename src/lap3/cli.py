@@ -123,11 +123,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--preset", choices=("paper", "recommended"), default="paper",
                    help="the authors' options (default) or lap3's recommended ones (LaP3's "
                         "normalised UCB; for every method, AR(1)-correlated action coordinates)")
-    p.add_argument("--latent", choices=("cnn", "positions", "frames", "features", "none"),
+    p.add_argument("--latent", choices=("cnn", "positions", "end", "frames", "features", "none"),
                    default=None,
-                   help="rollout features (default: cnn for lap3, none for the others; positions: "
-                        "navigation only, frames: MiniGrid only, features: compiler tasks' IR "
-                        "counts)")
+                   help="rollout features (default: cnn for lap3, none for the others; positions "
+                        "and end (where a rollout ends): navigation only, frames: MiniGrid only, "
+                        "features: compiler tasks' IR counts)")
     p.add_argument("-o", "--option", type=parse_option, action="append", metavar="KEY=VALUE",
                    help="method option overriding the preset, repeatable")
     p.add_argument("--out", default=None, metavar="FILE",

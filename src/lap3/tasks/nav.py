@@ -13,6 +13,9 @@ Each candidate is rolled out from the episode's initial state by the vectorised 
   mean|), which re-renders and re-encodes every sample at each rebuild (the paper's exact
   latent, for the ablation; see :attr:`NavObjective.partition_latent`);
 * ``"positions"``: the agent's positions at the same frames (a cheap, rendering-free latent);
+* ``"end"``: where each rollout ends, (x, z): novelty search's behaviour descriptor (Lehman &
+  Stanley); measured worse than the CNN on navigation (README, "Measured: navigation against
+  tuned iCEM and MPPI");
 * ``"none"``: no features (partition on x).
 
 The simulator, renderer and CNN are imported on first use, so this module (and the runner that
@@ -42,7 +45,7 @@ SIGMA_INIT = 8.0
 """Prior standard deviation of every action coordinate (authors: sigma_init 8 on MiniWorld)."""
 FRAME_EVERY = 20
 """Steps between frames for the latent (docs/tasks.md §6)."""
-LATENTS = ("cnn", "cnn-authors", "positions", "none")
+LATENTS = ("cnn", "cnn-authors", "positions", "end", "none")
 
 SUCCESS_RULES = ("paper", "strict")
 """``"paper"``: the goal counts when the centre distance is below r_box + r_agent + 1.1 step
@@ -66,7 +69,7 @@ class NavObjective(GaussianPlan):
     Attributes:
         task: Task name.
         seed: Environment seed (trial i uses seed i).
-        latent: ``"cnn"``, ``"cnn-authors"``, ``"positions"`` or ``"none"``.
+        latent: ``"cnn"``, ``"cnn-authors"``, ``"positions"``, ``"end"`` or ``"none"``.
         sigma0: Prior standard deviation of every action coordinate.
         success: The success rule, ``"paper"`` or ``"strict"`` (see :data:`SUCCESS_RULES`); the
             strict rule also decides when a rollout ends and is rewarded.
@@ -129,9 +132,9 @@ class NavObjective(GaussianPlan):
     def partition_latent(self) -> str:
         """The LaP3 ``latent`` option that partitions on this objective's features.
 
-        ``"features"`` for the cached CNN and the positions; for ``"cnn-authors"`` the latent map
-        ``"nav-cnn-authors:TASK:SEED"`` that re-renders this episode's frames; ``"x"`` without
-        features.
+        ``"features"`` for the cached CNN, the positions and the end points; for
+        ``"cnn-authors"`` the latent map ``"nav-cnn-authors:TASK:SEED"`` that re-renders this
+        episode's frames; ``"x"`` without features.
         """
         if self.latent == "cnn-authors":
             return f"nav-cnn-authors:{self.task}:{self.seed}"
@@ -149,6 +152,8 @@ class NavObjective(GaussianPlan):
             from lap3.latents.nav_cnn import positions_features
 
             return np.asarray(positions_features(ro.positions, ro.alive, every=FRAME_EVERY), float)
+        if self.latent == "end":  # where each rollout ends: novelty search's behaviour
+            return np.asarray(ro.positions, dtype=float)[:, -1, :].copy()
         feats = self.featurizer.encode_rollouts(ro.positions, ro.headings, ro.alive, every=FRAME_EVERY)
         return np.asarray(feats, dtype=float)
 
