@@ -97,6 +97,8 @@ def test_every_label_of_the_new_tables_parses() -> None:
                   "icem-b1-s8-p100-strict", "mppi-ar-s4-p50-strict", "lap3-paper-cp4", "random-s8"):
         bench_nav.method_options(label, "MazeS4")
     assert bench_nav.method_options("lap3-ar95-strict", "MazeS4")[3] == 0.95
+    assert bench_nav.method_options("lap3-ar-strict-end", "MazeS4")[2] == "end"
+    assert bench_nav.method_options("lap3-ar-strict-pos", "MazeS4")[2] == "positions"
     _, opts, _, _, batch, _ = bench_nav.method_options("lap3-ar-strict-k10-top_k=10-polish=0.25",
                                                         "MazeS4")
     assert (batch, opts["top_k"], opts["polish"]) == (10, 10, 0.25)
