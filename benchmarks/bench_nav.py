@@ -61,6 +61,8 @@ TuRBO inner solver (table 21, also ``lamcts-turbo``; ``-turbowarm``: TuRBO as it
 2026-12-24, warm GP refits and restarts at the leaf's best point). ``random`` is
 the authors' random shooting (actions from N(0, 1)), ``random-s8`` the same from N(0, 8^2)."""
 AR_RHO = 0.9
+LATENT_MODS = {"pos": "positions", "end": "end"}
+"""Label modifiers that set the navigation task's latent (the first listed wins)."""
 ABLATIONS: dict[str, dict[str, Any]] = {
     "mean": {"node_value": "mean"}, "nolatent": {"latent": "x"}, "notree": {"descend": False},
     "noucb": {"cp": 0.0},
@@ -101,7 +103,7 @@ def method_options(label: str, task: str) -> tuple[str, dict[str, Any], str, flo
         paper = "paper" in mods
         p = preset("paper" if paper else "recommended", "lap3", "nav", task)
         opts = {**p.method, "novelty": 0.0}  # the preset until 2026-12-24 (no budget: 50 initial)
-        latent = "positions" if "pos" in mods else "end" if "end" in mods else p.task.get("latent", "cnn")
+        latent = next((v for k, v in LATENT_MODS.items() if k in mods), p.task.get("latent", "cnn"))
         batch = int(p.planner.get("batch_size", BATCH))
         for m in mods:  # table 7's ablations, table 11's Cp, the authors' code choices
             if m in ABLATIONS:
@@ -181,7 +183,8 @@ def _field(label: str, mod: str) -> dict[str, Any]:
 
 def _generic(mod: str) -> bool:
     """Whether a label modifier applies to any method (read before the method's own)."""
-    return mod in ("ar", "strict", "paper", "pos", "end") or (mod.startswith("ar") and mod[2:].isdigit())
+    return (mod in ("ar", "strict", "paper") or mod in LATENT_MODS
+            or (mod.startswith("ar") and mod[2:].isdigit()))
 
 
 def one(task: str, label: str, seed: int, budget: int = BUDGET) -> dict[str, Any]:
