@@ -35,10 +35,11 @@ PAPER = {  # table 5 (success %, 256 trials)
 TASKS = ("MazeS3", "FourRooms", "SelectObj")
 METHODS = ("lap3", "lap3-paper", "cem", "cmaes", "random", "random-s8", "lamcts", "voot", "randdoot")
 """Labels: a registered method with its navigation preset; ``lap3`` is the recommended preset's
-optimiser options without the novelty bonus and with 50 initial samples and rebuilds every 50
-evaluations (the preset until 2026-12-24, which the older records measured; the recommended
-preset now is ``lap3-ar-strict-nov4`` from 500 rollouts on and ``lap3-ar-i20-r20-strict-nov2`` at
-200, :func:`lap3.optimizers.presets.nav_schedule`, with ``-ar95`` on FourRooms below 500,
+optimiser options without the novelty bonus and the continuations, and with 50 initial samples
+and rebuilds every 50 evaluations (the preset until 2026-12-24, which the older records
+measured; the recommended preset now is ``lap3-ar-strict-nov4-suffix=0.5`` from 500 rollouts on
+and ``lap3-ar-i20-r20-strict-nov2-suffix=0.5`` at 200, :func:`lap3.optimizers.presets.nav_schedule`
+and :data:`lap3.optimizers.presets.NAV_SUFFIX`, with ``-ar95`` on FourRooms below 500,
 :func:`lap3.optimizers.presets.nav_action_corr`), ``lap3-paper`` the authors'.
 Suffixes: ``-ar`` searches AR(1)-correlated action coordinates
 (rho = AR_RHO, :class:`lap3.planning.action_noise.AR1Actions`), ``-s<sigma>`` sets CEM/CMA-ES's sigma,
@@ -102,7 +103,8 @@ def method_options(label: str, task: str) -> tuple[str, dict[str, Any], str, flo
     if base == "lap3":
         paper = "paper" in mods
         p = preset("paper" if paper else "recommended", "lap3", "nav", task)
-        opts = {**p.method, "novelty": 0.0}  # the preset until 2026-12-24 (no budget: 50 initial)
+        # the preset until 2026-12-24 (no budget: 50 initial; no novelty, no continuations)
+        opts = {**p.method, "novelty": 0.0, "suffix": 0.0}
         latent = next((v for k, v in LATENT_MODS.items() if k in mods), p.task.get("latent", "cnn"))
         batch = int(p.planner.get("batch_size", BATCH))
         for m in mods:  # table 7's ablations, table 11's Cp, the authors' code choices

@@ -72,9 +72,10 @@ def test_a_mistyped_label_is_refused_not_run_under_a_new_name(label: str) -> Non
 
 
 @pytest.mark.parametrize(("label", "budget", "task"), [
-    ("lap3-ar-strict-nov4", 2000, "MazeS4"), ("lap3-ar-strict-nov4", 500, "MazeS4"),
-    ("lap3-ar-i20-r20-strict-nov2", 200, "MazeS4"), ("lap3-ar-strict-nov4", 500, "FourRooms"),
-    ("lap3-ar95-i20-r20-strict-nov2", 200, "FourRooms")])
+    ("lap3-ar-strict-nov4-suffix=0.5", 2000, "MazeS4"), ("lap3-ar-strict-nov4-suffix=0.5", 500, "MazeS4"),
+    ("lap3-ar-i20-r20-strict-nov2-suffix=0.5", 200, "MazeS4"),
+    ("lap3-ar-strict-nov4-suffix=0.5", 500, "FourRooms"),
+    ("lap3-ar95-i20-r20-strict-nov2-suffix=0.5", 200, "FourRooms")])
 def test_the_navigation_label_with_the_novelty_bonus_is_the_recommended_preset(
         label: str, budget: int, task: str) -> None:
     """The §1 rows' labels run what preset='recommended' runs on navigation at their budget
@@ -86,10 +87,16 @@ def test_the_navigation_label_with_the_novelty_bonus_is_the_recommended_preset(
     method, opts, latent, rho, batch, task_opts = bench_nav.method_options(label, task)
     assert (method, opts, rho, task_opts) == ("lap3", rec.method, rec.planner["action_corr"], rec.task)
     assert latent == "cnn" and rec.method["novelty"] == (4.0 if budget >= 500 else 2.0)
+    assert rec.method["suffix"] == 0.5
+    # the label without -suffix= keeps measuring the preset before continuations (2026-12-25)
+    earlier = bench_nav.method_options(label.removesuffix("-suffix=0.5"), task)[1]
+    assert earlier == {**rec.method, "suffix": 0.0}
     before = bench_nav.method_options("lap3-ar-strict", "MazeS4")[1]
-    assert before == {**preset("recommended", "lap3", "nav", "MazeS4").method, "novelty": 0.0}
+    assert before == {**preset("recommended", "lap3", "nav", "MazeS4").method, "novelty": 0.0,
+                      "suffix": 0.0}
     assert before["n_init"] == before["repartition_every"] == 50
-    assert preset("recommended", "lap3", "pets-nav", "pets-MazeS4").method.get("novelty", 0) == 0
+    learned = preset("recommended", "lap3", "pets-nav", "pets-MazeS4").method
+    assert learned.get("novelty", 0) == learned.get("suffix", 0) == 0
 
 
 def test_every_label_of_the_new_tables_parses() -> None:

@@ -11,7 +11,8 @@ from sklearn.neighbors import NearestNeighbors
 
 from lap3 import LaP3Config
 from lap3.optimizers.lap3 import LaP3
-from lap3.partition.novelty import knn_novelty, novelty_utility
+from lap3.partition import novelty as novelty_mod
+from lap3.partition.novelty import KnnNovelty, knn_novelty, novelty_utility
 from lap3.space import Space
 
 
@@ -42,6 +43,32 @@ def test_knn_novelty_edge_cases_and_bad_input() -> None:
         knn_novelty(np.ones((4, 2)), 0)
     with pytest.raises(ValueError, match="2-D"):
         knn_novelty(np.ones(4), 1)
+
+
+def test_kept_distances_give_the_fresh_result_bit_for_bit_as_the_samples_grow() -> None:
+    """KnnNovelty against knn_novelty (and so against scikit-learn, above) on a growing set:
+    identical at every size, also across a block boundary (512 rows) and when rows change."""
+    rng = np.random.default_rng(0)
+    Z = rng.normal(size=(1100, 40)) * np.linspace(0.1, 5.0, 40)
+    cache = KnnNovelty()
+    for n in (2, 20, 21, 40, 300, 520, 600, 1100):
+        np.testing.assert_array_equal(cache(Z[:n], 10), knn_novelty(Z[:n], 10))
+    assert cache._D is not None and cache._D.shape == (1100, 1100)
+    np.testing.assert_array_equal(cache._D, cache._D.T)
+    moved = Z.copy()
+    moved[7] += 3.0  # an earlier latent changed (a re-encoding latent): start afresh
+    np.testing.assert_array_equal(cache(moved, 10), knn_novelty(moved, 10))
+    fewer = Z[:50] * 2.0  # fewer rows than before
+    np.testing.assert_array_equal(cache(fewer, 3), knn_novelty(fewer, 3))
+
+
+def test_kept_distances_fall_back_to_blocks_above_the_cap(monkeypatch) -> None:
+    monkeypatch.setattr(novelty_mod, "CACHE_MAX_ROWS", 30)
+    Z = np.random.default_rng(1).normal(size=(60, 3))
+    cache = KnnNovelty()
+    cache(Z[:20], 4)
+    np.testing.assert_array_equal(cache(Z, 4), knn_novelty(Z, 4))
+    assert cache._D is None
 
 
 def test_novelty_utility_adds_weight_times_range_times_novelty() -> None:
@@ -76,6 +103,11 @@ def test_lap3_builds_its_tree_on_the_bonus_and_returns_the_true_best() -> None:
     assert sorted(rows.tolist()) == list(range(30))
     for r in regions:
         assert r["best_value"] == values[r["rows"]].min()
+    Y = opt.ask(10)  # the next rebuild reuses the 30 samples' distances
+    opt.tell(Y, ((Y - 0.2) ** 2).sum(axis=1), np.c_[Y[:, :1], np.zeros(10)])
+    opt.ask(1)
+    assert opt._novelty._Z is not None and len(opt._novelty._Z) == len(opt.tree.Z) == 40
+    np.testing.assert_array_equal(opt._novelty._Z, opt.tree.Z)
 
 
 @pytest.mark.parametrize("field,value,msg", [("novelty", -0.1, "novelty: expected a finite"),

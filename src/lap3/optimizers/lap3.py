@@ -5,8 +5,7 @@ The loop of docs/algorithm.md §2-§7:
 1. ``n_init`` initial samples (Latin hypercube in a box, N(x0, sigma0^2 I) otherwise).
 2. Every ``repartition_every`` evaluations the tree is rebuilt from all samples (Algorithm 2,
    :mod:`lap3.partition.tree`) on the latent s(x) (:mod:`lap3.latents`).
-3. Each ask walks the tree by UCB on the node's max (LaP3) or mean (LaMCTS)
-   (:mod:`lap3.partition.ucb`).
+3. Each ask walks the tree by UCB on the node's max (LaP3) or mean (LaMCTS) (``partition.ucb``).
 4. The inner sampler proposes the batch inside the selected leaf (:mod:`lap3.samplers`).
 5. Each told value is credited to the leaf and its ancestors until the next rebuild.
 
@@ -29,7 +28,7 @@ from lap3.latents import LatentMap, make_latent
 from lap3.latents.realnvp import RealNVP
 from lap3.optimizers.lap3_checks import check_lap3_config
 from lap3.optimizers.polish import polish_run, polish_share, polish_start, polish_step
-from lap3.partition.novelty import novelty_utility
+from lap3.partition.novelty import KnnNovelty, novelty_utility
 from lap3.partition.split import SplitConfig
 from lap3.partition.tree import Node, PartitionTree
 from lap3.partition.ucb import select_leaf
@@ -97,8 +96,8 @@ class LaP3Config:
         crossover: Probability that it crosses the leaf's best with another of its ``parents``.
         shift: Probability that its first change moves one position to another (the rows between
             move by one) instead of substituting a choice: for ordering problems.
-        suffix: Probability that it keeps a random prefix of the parent and redraws the rest
-            (exploration continued from where the parent's plan had got to).
+        suffix: Probability that it (``"cmaes"``: a warm-start draw) keeps a random prefix of
+            the parent (the leaf's best) and redraws the rest: a continuation of its plan.
         parents: The leaf's best samples it breeds from.
         turbo_batch: Candidates per TuRBO Thompson-sampling batch.
         turbo_fit: TuRBO's GP hyperparameter fit: ``"fresh"`` at every batch from TuRBO-1's
@@ -276,7 +275,7 @@ class LaP3(Optimizer):
                                         first_wide=c.first_wide, warm_start=c.warm_start,
                                         stall=resolve_stall(c.stall, self.dim),
                                         restart=c.restart, elitist=c.elitist,
-                                        noise_beta=c.noise_beta, horizon=c.horizon)
+                                        noise_beta=c.noise_beta, horizon=c.horizon, suffix=c.suffix)
         elif c.sampler == "turbo":
             self.sampler = TuRBOSampler(sspace, srng, batch=c.turbo_batch, fit=c.turbo_fit,
                                         max_regions=c.max_streams,
@@ -317,6 +316,7 @@ class LaP3(Optimizer):
                                   kmeans_restarts=c.kmeans_restarts)
         self._ticket_info: dict[int, tuple[int, list[Node], Any]] = {}
         self._tree_rows = np.zeros(0, dtype=np.intp)  # store row of each tree sample
+        self._novelty = KnnNovelty()  # distances among samples kept between rebuilds
         self._tree_best = -np.inf
         self.last_path: list[Node] = []
         self._polish: CMAStream | None = None
@@ -348,7 +348,7 @@ class LaP3(Optimizer):
         latent = make_latent(c.latent, F is not None, latent_dim=c.latent_dim)
         latent.fit(X, F)
         Z = np.asarray(latent.transform(X, F), dtype=float)
-        util = novelty_utility(-values[rows], Z, c.novelty, c.novelty_k)
+        util = novelty_utility(-values[rows], Z, c.novelty, c.novelty_k, self._novelty)
         self.tree = PartitionTree(Z, util, c.leaf_size, self._split,
                                   self._entropy, self._epoch, c.max_depth,
                                   max_leaves=c.max_leaves, split_policy=c.split_policy,

@@ -133,6 +133,15 @@ every SelectObj layout where weight 4 was caught by the near box on 3.1 % of the
 elsewhere (README, "Measured: navigation against tuned iCEM and MPPI"). Not for PETS
 navigation: unmeasured there."""
 
+NAV_SUFFIX = 0.5
+"""Share of the recommended navigation LaP3's warm-start draws that are continuations of the
+leaf's best plan (``suffix``, :meth:`lap3.samplers.cmaes.CMAESSampler.continue_best`): they keep
+its first t steps, t uniform over the horizon, so their rollouts follow the best one's and
+explore from where it had got to. Chosen among 0.25, 0.5, 0.75 and 1 on FourRooms at 200
+rollouts (tuning seeds 2000-2255: +2.3, +5.1, +1.2, +3.1 % in success against none), level or
+better on the other four tasks there, then measured on the evaluation blocks at 200, 500 and
+2000 rollouts (README, "Measured: navigation against tuned iCEM and MPPI", fifth revision)."""
+
 NAV_FIRST_REBUILD = (20, 50)
 """The recommended navigation preset's initial samples and rebuild interval: a tenth of the
 budget, within these bounds (:func:`nav_schedule`)."""
@@ -231,8 +240,8 @@ def lap3_options(name: str, family: str = "synthetic", task: str | None = None,
         family, task = "nav", (task or "").removeprefix("pets-")
     if family == "synthetic":
         return {**PAPER_LAP3, "cp": 1.0} if name == "paper" else {}
-    if name == "recommended" and family == "nav":  # the novelty bonus is measured on the simulator
-        nav = {} if learned else nav_schedule(budget)
+    if name == "recommended" and family == "nav":  # novelty, continuations: measured on the simulator
+        nav = {} if learned else {**nav_schedule(budget), "suffix": NAV_SUFFIX}
         return {**RECOMMENDED_PLANNING_LAP3, "latent": "features", **nav}
     if name == "recommended" and family == "minigrid":
         return {**PAPER_LAP3, "latent": "features", **RECOMMENDED_MINIGRID_LAP3}

@@ -323,6 +323,10 @@ class CMAESSampler:
             (``horizon``, D / ``horizon``) sequence (:func:`lap3.samplers.noise.sequence_noise`;
             0: white). Persistent pycma runs draw white noise whatever it is.
         horizon: Time steps of the flattened sequence (None: every coordinate is a step).
+        suffix: Probability that a warm-start draw is a continuation of the leaf's best sample
+            instead: it keeps that sample's first t steps, t uniform in 1 .. ``horizon`` - 1,
+            and the Gaussian draw's steps from t on (:meth:`continue_best`). Persistent
+            pycma runs' candidates are never changed.
     """
 
     def __init__(self, space: Space, rng: np.random.Generator, popsize: int | None = None,
@@ -330,8 +334,10 @@ class CMAESSampler:
                  persist: bool = True, max_streams: int = 8, region_tries: int = 8,
                  first_from_prior: bool = False, first_wide: bool = False,
                  warm_start: str = "recombine", stall: int = 0, restart: str = "leaf",
-                 elitist: bool = False, noise_beta: float = 0.0, horizon: int | None = None) -> None:
+                 elitist: bool = False, noise_beta: float = 0.0, horizon: int | None = None,
+                 suffix: float = 0.0) -> None:
         self.space = space
+        self.suffix = float(suffix)
         self.noise_beta = float(noise_beta)
         self.horizon = horizon
         self.rng = rng
@@ -383,13 +389,32 @@ class CMAESSampler:
         if sid is None:
             mean, sigma = warm_start(ctx.X, ctx.utility, self.top_k, self.sigma_mult,
                                      self.sigma_min, self.space.sigma0, self.warm_start)
+            best = ctx.X[int(np.argmax(ctx.utility))]
             X = _in_region(ctx.region, self.space, n,
-                           lambda m, k: mean + k * sigma * sequence_noise(
-                               self.rng, self.noise_beta, m, self.space.dim, self.horizon),
+                           lambda m, k: self.continue_best(best, mean + k * sigma * sequence_noise(
+                               self.rng, self.noise_beta, m, self.space.dim, self.horizon)),
                            self.region_tries)
             return X, [None] * n
         X, ids = self.streams[sid].cma.ask(n)
         return X, [(sid, i) for i in ids]
+
+    def continue_best(self, best: FloatArray, X: FloatArray) -> FloatArray:
+        """``X`` with each row, with probability ``suffix``, made a continuation of ``best``:
+        its first t steps (of ``horizon``, t uniform in 1 .. horizon - 1) are ``best``'s. In
+        time-ordered coordinates where a step's action depends only on the coordinates up to its
+        own step (the planners' AR(1) coordinates, :mod:`lap3.planning.action_noise`) the rollout
+        follows the best one's for t steps and explores from where it had got to: the
+        continuous counterpart of the categorical sampler's continuations (docs/algorithm.md §6).
+        """
+        steps = self.horizon or self.space.dim
+        if self.suffix <= 0 or steps < 2:
+            return X
+        per = self.space.dim // steps
+        chosen = np.flatnonzero(self.rng.random(len(X)) < self.suffix)
+        cuts = self.rng.integers(1, steps, size=len(chosen)) * per
+        for i, c in zip(chosen, cuts, strict=True):
+            X[i, :c] = best[:c]
+        return X
 
     def _stalled(self, s: _Stream) -> bool:
         return self.stall > 0 and s.told - s.improved_at >= self.stall
