@@ -109,3 +109,24 @@ def test_without_continuations_the_draws_are_the_generators_own():
 def test_bad_suffix_is_named(bad):
     with pytest.raises(ValueError, match="suffix"):
         lap3.make_optimizer("lap3", Space.gaussian(np.zeros(12), 1.0), seed=0, suffix=bad).ask(1)
+
+
+def test_planner_from_preset_plans_as_run_episode_does():
+    """Planner.from_preset gives the recommended navigation preset (continuations included):
+    the same plan and return as run_episode with preset='recommended' on the same seed."""
+    from lap3.planning.episode import run_episode
+    from lap3.tasks import make_task
+
+    ep = run_episode("FourRooms", "lap3", preset="recommended", budget=60, seed=3)
+    task = make_task("FourRooms", seed=3, **ep.task_options)
+    p = lap3.Planner.from_preset("recommended", horizon=task.horizon, action_dim=task.action_dim,
+                                 evaluate=task.evaluate, task="FourRooms", budget=60,
+                                 sigma0=float(task.space.sigma0), batch_size=20, seed=3)
+    cfg = p.new_optimizer().config
+    assert (cfg.suffix, cfg.novelty, p.basis.rho) == (0.5, 2.0, 0.95)
+    np.testing.assert_array_equal(p.plan(task.initial_state()), ep.x)
+    plain = lap3.Planner("lap3", horizon=task.horizon, action_dim=task.action_dim,
+                         evaluate=task.evaluate, budget=60)
+    assert (plain.new_optimizer().config.suffix, plain.basis.rho) == (0.0, 0.0)
+    with pytest.raises(ValueError, match="preset"):
+        lap3.Planner.from_preset("recomended", horizon=4, action_dim=2, evaluate=task.evaluate)

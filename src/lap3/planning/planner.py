@@ -163,6 +163,31 @@ class Planner:
         self.method_options = dict(method_options)
         self.reset(seed)
 
+    @classmethod
+    def from_preset(cls, name: str, method: str = "lap3", *, horizon: int, action_dim: int,
+                    evaluate: Evaluate, family: str = "nav", task: str | None = None,
+                    budget: int = 2000, **options: Any) -> Planner:
+        """A planner with preset ``name``'s settings for ``method`` on a task of ``family``
+        (:func:`lap3.optimizers.presets.preset`, docs/algorithm.md §10) at ``budget`` rollouts:
+        ``Planner(method, ...)`` alone gets the optimiser's black-box defaults, while e.g. the
+        recommended navigation preset adds AR(1) coordinates, the novelty bonus and
+        continuations of the leaf's best plan. ``task`` names the task where a preset differs
+        per task (FourRooms' correlation, SelectObj's Cp). ``options`` override the preset's.
+
+        The preset's options of the task itself (``preset(...).task``: the strict success rule,
+        which latent to render) are the task's (``make_task(name, seed, **those)``). A preset
+        that partitions on the rollouts' features (``latent="features"``) needs an ``evaluate``
+        that returns them.
+
+        Raises:
+            ValueError: for an unknown preset, family or method, or a bad option.
+        """
+        from lap3.optimizers.presets import preset  # imports every optimiser
+
+        p = preset(name, get_optimizer_class(method).name, family, task, budget)
+        return cls(method, horizon=horizon, action_dim=action_dim, evaluate=evaluate,
+                   budget=budget, **{**p.method, **p.planner, **options})
+
     @property
     def dim(self) -> int:
         """Size H * A of the optimised vector."""
