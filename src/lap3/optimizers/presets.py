@@ -12,8 +12,9 @@ form and unnormalised values, a fresh CMA-ES warm-started from the selected leaf
 samples at each selection (step size at least 1), plus the choices of :data:`AUTHORS_CODE`
 and, on planning tasks, one candidate per selection. lap3's recommended LaP3 normalises values
 by their observed range (one Cp for every task) and, on the navigation tasks, searches
-AR(1)-correlated action coordinates and counts a goal reached only with no wall between agent
-and goal (the strict success rule).
+AR(1)-correlated action coordinates, adds a novelty bonus, makes half of its warm-start draws
+continuations of the leaf's best plan, and counts a goal reached only with no wall between
+agent and goal (the strict success rule).
 """
 
 from __future__ import annotations
