@@ -5,7 +5,7 @@ The loop of docs/algorithm.md §2-§7:
 1. ``n_init`` initial samples (Latin hypercube in a box, N(x0, sigma0^2 I) otherwise).
 2. Every ``repartition_every`` evaluations the tree is rebuilt from all samples (Algorithm 2,
    :mod:`lap3.partition.tree`) on the latent s(x) (:mod:`lap3.latents`).
-3. Each ask walks the tree by UCB on the node's max (LaP3) or mean (LaMCTS) (``partition.ucb``).
+3. Each ask walks the tree by UCB on the node max (LaP3) or mean (LaMCTS), :mod:`lap3.partition.ucb`.
 4. The inner sampler proposes the batch inside the selected leaf (:mod:`lap3.samplers`).
 5. Each told value is credited to the leaf and its ancestors until the next rebuild.
 

@@ -18,6 +18,8 @@ best point is the best true value.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 from scipy.spatial.distance import cdist
 
@@ -46,7 +48,15 @@ def _sparseness(rows: FloatArray, start: int, kk: int) -> FloatArray:
     return np.partition(d, kk - 1, axis=1)[:, :kk].mean(axis=1)
 
 
-def _normalised(out: FloatArray) -> FloatArray:
+def _novelty(rows: Callable[[int, int], FloatArray], n: int, kk: int) -> FloatArray:
+    """:func:`_sparseness` of every sample, block by block of ``rows(start, end)`` (the blocks'
+    distances to all samples), divided by the largest; zeros when ``kk`` < 1."""
+    out = np.zeros(n)
+    if kk < 1:
+        return out
+    for s in range(0, n, _BLOCK):
+        e = min(s + _BLOCK, n)
+        out[s:e] = _sparseness(rows(s, e), s, kk)
     top = out.max()
     return out / top if top > 0 else out
 
@@ -60,14 +70,7 @@ def knn_novelty(Z: FloatArray, k: int) -> FloatArray:
         ValueError: for ``k < 1`` or Z that is not 2-D.
     """
     Z, kk = _checked(Z, k)
-    n = Z.shape[0]
-    out = np.zeros(n)
-    if kk < 1:
-        return out
-    for s in range(0, n, _BLOCK):
-        e = min(s + _BLOCK, n)
-        out[s:e] = _sparseness(cdist(Z[s:e], Z), s, kk)
-    return _normalised(out)
+    return _novelty(lambda s, e: cdist(Z[s:e], Z), Z.shape[0], kk)
 
 
 class KnnNovelty:
@@ -104,13 +107,7 @@ class KnnNovelty:
             D[s:e] = cdist(Z[s:e], Z)
         D[:m, m:] = D[m:, :m].T  # the pair's distance either way round
         self._Z, self._D = Z.copy(), D
-        out = np.zeros(n)
-        if kk < 1:
-            return out
-        for s in range(0, n, _BLOCK):
-            e = min(s + _BLOCK, n)
-            out[s:e] = _sparseness(D[s:e], s, kk)
-        return _normalised(out)
+        return _novelty(lambda s, e: D[s:e], n, kk)
 
 
 def novelty_utility(utility: FloatArray, Z: FloatArray, weight: float, k: int,
