@@ -10,7 +10,8 @@ from pathlib import Path
 from typing import Any
 
 LAP3_BEFORE: dict[str, Any] = {"n_init": 50, "cp": 0.001, "first_from_prior": False,
-                               "sigma_mult": 1.0, "stall": 0, "polish": 0.0}
+                               "sigma_mult": 1.0, "stall": 0, "polish": 0.0,
+                               "boundary": "transform"}
 """lap3.minimize's LaP3 defaults until 2026-12-24, written out: the ``lap3-before`` label of the
 black-box benchmarks (their ``lap3`` records before then carry that label)."""
 

@@ -22,20 +22,25 @@ optimum, as COCO draws it. Records are appended to a JSON-lines file as runs fin
 interrupted run resumes.
 
 Methods: ``lap3`` (``lap3.minimize``'s default method and options; since 2026-12-25 with the
-final polish run, ``polish=0.5``), ``lap3-before`` (its defaults until 2026-12-24, written out:
-50 initial samples, Cp 0.001, the first CMA-ES run warm-started in the best leaf with step
-multiplier 1, no retirement, no polish), ``lap3-turbo`` (its TuRBO inner solver, no polish),
+final polish run, from that day's afternoon with resampling at the box's faces and the polish
+run on the last 65 % once a CMA-ES run has retired), ``lap3-before`` (its defaults until
+2026-12-24, written out: 50 initial samples, Cp 0.001, the first CMA-ES run warm-started in
+the best leaf with step multiplier 1, no retirement, no polish, pycma's box transform),
+``lap3-turbo`` (its TuRBO inner solver, no polish),
 ``cma-ipop`` / ``cma-bipop`` (pycma's ``fmin2`` with 9 restarts, start uniform
 in [-4, 4]^D, sigma0 2, box-bounded), ``ngopt`` (nevergrad's NGOpt, one ask at a time),
 ``optuna-cma`` (optuna's ``CmaEsSampler`` with IPOP restarts). ``--variant NAME=JSON`` adds a
 LaP3 label with its options, stored in each record, so a file's variants are reported and
-resumed by name. In ``bbob.jsonl``: ``lap3-nopolish`` (``{"polish": 0}``: the default of
+resumed by name. In ``bbob.jsonl``: ``lap3-pol50`` (the default of 2026-12-25 until that
+afternoon: pycma's box transform, the polish run on the last half from its mark),
+``lap3-nopolish`` (``{"polish": 0}``: the default of
 2026-12-24, whose records carried the label ``lap3`` until 2026-12-25), ``lap3-pol35``
 (``{"polish": 0.35}``: a shorter polish run), ``lap3-elitist``
 (``{"elitist": true}``), ``lap3-st5D`` (``{"stall_per_dim": 5}``), ``lap3-turbo-sk`` and
 ``lap3-turbo-warm-sk`` (TuRBO with scikit-learn's GP; ``-warm``: as it was until 2026-12-24). The
 variants measured before 2026-12-25 ran without the polish run, and their stored options say so
-(``"polish": 0.0``).
+(``"polish": 0.0``); those measured before resampling became the default say
+``"boundary": "transform"`` (and ``"polish_after": "mark"`` where they polish).
 """
 
 from __future__ import annotations
@@ -154,12 +159,15 @@ def run_optuna(f: Counted, dim: int, seed: int) -> None:
 
 def variant_options(options: dict[str, Any], dim: int) -> dict[str, Any]:
     """A ``--variant``'s LaP3 options at dimension ``dim`` (``stall_per_dim``: stall = k D;
+    ``polish_wait_per_dim``: polish_wait = k D;
     ``popsize_mult``: CMA-ES population k (4 + floor(3 ln D)), pycma's default times k)."""
     from lap3.samplers.cmaes import batch_popsize
 
     out = dict(options)
     if "stall_per_dim" in out:
         out["stall"] = int(out.pop("stall_per_dim") * dim)
+    if "polish_wait_per_dim" in out:
+        out["polish_wait"] = int(out.pop("polish_wait_per_dim") * dim)
     if "popsize_mult" in out:  # one candidate per ask: batch_popsize is pycma's default
         out["popsize"] = int(round(out.pop("popsize_mult") * batch_popsize(dim, 1)))
     return out
@@ -301,7 +309,8 @@ def main() -> None:
     ap.add_argument("--report", action="store_true", help="report the stored runs only")
     ap.add_argument("--variant", action="append", default=[], metavar="NAME=JSON",
                     help="an extra LaP3 label and its options, e.g. 'lap3-cp0={\"cp\": 0}' "
-                         "(repeatable; \"stall_per_dim\": k sets stall = k D, "
+                         "(repeatable; \"stall_per_dim\": k sets stall = k D, \"polish_wait_per_dim\": "
+                         "k polish_wait = k D, "
                          "\"popsize_mult\": k the CMA-ES population to k times pycma's)")
     args = ap.parse_args()
     try:

@@ -15,8 +15,10 @@ Labels beyond the registered methods: ``lap3-turbo`` (the TuRBO inner solver on 
 it was measured with; ``-warm``: TuRBO as it was until 2026-12-24, ``-fit``: its fresh GP fit
 without the restart designs), ``lap3-before`` (the black-box defaults until 2026-12-24) and
 ``lap3-elitist`` (the default of before 2026-12-25 with ``elitist=True``) and ``lap3-nopolish``
-(the default without its final polish run, ``polish=0``: the default until 2026-12-25) and
-``lap3-pol35`` (a shorter polish run, the last 35 % of the budget).
+(the default without its final polish run, ``polish=0``: the default until 2026-12-25),
+``lap3-pol35`` (a shorter polish run, the last 35 % of the budget) and ``lap3-pol50`` (the
+default of 2026-12-25 until resampling at the box and the polish run after a retirement); these
+four keep pycma's box transform and start the polish run at its mark.
 """
 
 from __future__ import annotations
@@ -42,6 +44,8 @@ CASES = {  # name: (function, dim, budget, paper LaP3 value from table 4)
     "ackley-100": ("ackley", 100, 10000, 0.46),
     "levy-100": ("levy", 100, 10000, 11.95),
 }
+TRANSFORM: dict[str, Any] = {"boundary": "transform", "polish_after": "mark"}
+"""How the defaults before 2026-12-25's afternoon kept to the box and started the polish run."""
 METHODS = ["lap3", "lamcts", "cmaes", "cem", "voo", "random", "ngopt"]
 LABELS: dict[str, tuple[str, dict[str, Any]]] = {  # extra labels: (method, options)
     # the paper's inner solver in 20-D (table 4), on the tree settings it was measured with
@@ -50,9 +54,10 @@ LABELS: dict[str, tuple[str, dict[str, Any]]] = {  # extra labels: (method, opti
     "lap3-turbo-warm": ("lap3", {**LAP3_BEFORE, **TURBO_BEFORE}),
     "lap3-turbo-fit": ("lap3", {**LAP3_BEFORE, "sampler": "turbo", "turbo_restart_design": 0}),
     "lap3-before": ("lap3", LAP3_BEFORE),
-    "lap3-elitist": ("lap3", {"elitist": True, "polish": 0.0}),
-    "lap3-nopolish": ("lap3", {"polish": 0.0}),
-    "lap3-pol35": ("lap3", {"polish": 0.35}),
+    "lap3-elitist": ("lap3", {**TRANSFORM, "elitist": True, "polish": 0.0}),
+    "lap3-nopolish": ("lap3", {**TRANSFORM, "polish": 0.0}),
+    "lap3-pol35": ("lap3", {**TRANSFORM, "polish": 0.35}),
+    "lap3-pol50": ("lap3", {**TRANSFORM, "polish": 0.5}),
 }
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from types import SimpleNamespace
+from typing import Any
 
 import numpy as np
 import pytest
@@ -45,7 +46,8 @@ def test_the_last_share_is_an_elitist_cma_es_around_the_best_point() -> None:
     first generation is N(best, step^2 I), and the tree is no longer rebuilt."""
     d = 10
     space = Space.box(np.zeros(d), np.ones(d))
-    opt = LaP3(space, seed=1, config=LaP3Config(polish=0.3, budget_hint=100, n_init=20))
+    opt = LaP3(space, seed=1, config=LaP3Config(polish=0.3, budget_hint=100, n_init=20,
+                                                polish_after="mark"))
     while opt.n_told < 70:
         X = opt.ask(5)
         opt.tell(X, sphere(X))
@@ -69,7 +71,7 @@ def test_the_last_share_is_an_elitist_cma_es_around_the_best_point() -> None:
 
 def test_minimize_tells_lap3_its_budget_and_polish_runs() -> None:
     res = lap3.minimize(sphere, (np.zeros(4), np.ones(4)), 60, method="lap3", seed=0,
-                        batch_size=5, polish=0.5)
+                        batch_size=5, polish=0.5, polish_after="mark")
     assert res.nfev == 60
     assert res.optimizer.config.budget_hint == 60
     run = res.optimizer._polish
@@ -79,16 +81,17 @@ def test_minimize_tells_lap3_its_budget_and_polish_runs() -> None:
 
 
 def test_default_polishes_only_with_a_known_budget_and_presets_turn_it_off() -> None:
-    """The default spends half a known budget on the polish run with the CMA-ES sampler only;
+    """The default spends 65 % of a known budget on the polish run with the CMA-ES sampler only;
     ask/tell without a budget never polishes, nor do LaMCTS and the paper's and planning presets."""
     from lap3.optimizers.lamcts import LaMCTSConfig
     from lap3.optimizers.presets import lap3_options
 
     assert LaP3Config().polish is None and LaMCTSConfig().polish == 0.0
-    assert polish_share(None, "cmaes") == 0.5 and polish_share(0.2, "cmaes") == 0.2
+    assert LaP3Config().polish_after == "retired" and LaP3Config().boundary == "resample"
+    assert polish_share(None, "cmaes") == 0.65 and polish_share(0.2, "cmaes") == 0.2
     for other in ("categorical", "turbo", "uniform"):
         assert polish_share(None, other) == 0.0 and polish_share(0.3, other) == 0.3
-    assert LaP3(Space.box(np.zeros(3), np.ones(3)), config=LaP3Config(budget_hint=200))._polish_at == 100
+    assert LaP3(Space.box(np.zeros(3), np.ones(3)), config=LaP3Config(budget_hint=200))._polish_at == 70
     cat = LaP3Config(budget_hint=200, sampler="categorical", categories=3)
     assert LaP3(Space.gaussian(np.zeros(6)), config=cat)._polish_at is None
     opt = LaP3(Space.box(np.zeros(3), np.ones(3)), seed=0)
@@ -105,7 +108,8 @@ def test_default_polishes_only_with_a_known_budget_and_presets_turn_it_off() -> 
 
 def test_polish_resumes_exactly() -> None:
     space = Space.box(np.zeros(3), np.ones(3))
-    assert_resumes_exactly("lap3", space, sphere, 30, q=3, polish=0.4, budget_hint=90, n_init=12)
+    assert_resumes_exactly("lap3", space, sphere, 30, q=3, polish=0.4, budget_hint=90, n_init=12,
+                           polish_after="mark")
 
 
 @pytest.mark.parametrize(("options", "match"), [({"polish": 1.0, "budget_hint": 10}, "polish"),
@@ -114,3 +118,76 @@ def test_polish_resumes_exactly() -> None:
 def test_bad_polish_options_are_named(options: dict[str, float], match: str) -> None:
     with pytest.raises(ValueError, match=match):
         LaP3Config(**options)
+
+
+def _run_until(opt: LaP3, f: Any, n: int) -> int | None:
+    """Ask/tell one at a time up to ``n`` evaluations; the evaluation at which polish began."""
+    start = None
+    while opt.n_told < n:
+        X = opt.ask(1)
+        if start is None and opt._polish is not None:
+            start = opt.n_told
+        opt.tell(X, f(X))
+    return start
+
+
+def test_after_retired_a_still_improving_first_run_is_never_polished() -> None:
+    """On a sphere the first CMA-ES run improves to the end and never retires: with
+    ``polish_after="retired"`` the whole budget goes to the search, whose values are those of
+    a run with no polish at all (same seed); ``"mark"`` starts the polish run at the mark."""
+    space = Space.box(np.zeros(6), np.ones(6))
+    cfg = {"budget_hint": 300, "n_init": 20, "polish": 0.5}
+    after = LaP3(space, seed=4, config=LaP3Config(polish_after="retired", **cfg))
+    assert _run_until(after, sphere, 300) is None
+    assert after.sampler.n_ended == 0
+    plain = LaP3(space, seed=4, config=LaP3Config(**{**cfg, "polish": 0.0}))
+    _run_until(plain, sphere, 300)
+    assert np.array_equal(after.store.values, plain.store.values)
+    mark = LaP3(space, seed=4, config=LaP3Config(polish_after="mark", **cfg))
+    assert _run_until(mark, sphere, 300) == 150
+
+
+def rastrigin(X: np.ndarray) -> np.ndarray:
+    Z = 10.24 * np.atleast_2d(X) - 5.12 + 1.3
+    return 10 * Z.shape[1] + (Z**2 - 10 * np.cos(2 * np.pi * Z)).sum(axis=1)
+
+
+def test_after_retired_the_polish_starts_at_the_mark_once_a_run_has_retired() -> None:
+    """Runs that stall for ``stall`` candidates retire; with one retired before the mark, the
+    polish run starts at the mark exactly, as with ``"mark"``, and the two searches agree
+    up to it."""
+    space = Space.box(np.zeros(4), np.ones(4))
+    cfg = {"budget_hint": 1200, "n_init": 20, "polish": 0.5, "stall": 30}
+    after = LaP3(space, seed=2, config=LaP3Config(polish_after="retired", **cfg))
+    mark = LaP3(space, seed=2, config=LaP3Config(polish_after="mark", **cfg))
+    assert _run_until(after, rastrigin, 1200) == 600 == _run_until(mark, rastrigin, 1200)
+    assert after.sampler.n_ended >= 1 and after.sampler.n_retired >= 1
+    assert np.array_equal(after.store.values, mark.store.values)
+
+
+def test_after_retired_the_polish_waits_for_the_first_run_to_end() -> None:
+    """With no run ended at the mark, the polish run starts right after the first one has."""
+    space = Space.box(np.zeros(4), np.ones(4))
+    opt = LaP3(space, seed=0, config=LaP3Config(budget_hint=400, n_init=20, polish=0.9,
+                                                polish_after="retired", stall=60))
+    ended_at = None
+    while opt.n_told < 400:
+        X = opt.ask(1)
+        if opt._polish is not None:
+            break
+        opt.tell(X, rastrigin(X))
+        if ended_at is None and opt.sampler.n_ended:
+            ended_at = opt.n_told
+    assert opt._polish is not None and ended_at is not None
+    assert opt.n_told == max(ended_at, 40)
+
+
+def test_polish_after_resumes_exactly() -> None:
+    space = Space.box(np.zeros(3), np.ones(3))
+    assert_resumes_exactly("lap3", space, rastrigin, 60, q=3, polish=0.5, budget_hint=180,
+                           n_init=12, stall=20, polish_after="retired")
+
+
+def test_bad_polish_after_is_named() -> None:
+    with pytest.raises(ValueError, match="polish_after"):
+        LaP3Config(polish_after="later")

@@ -1,4 +1,4 @@
-"""CMA-ES baseline (appendix G), on pycma through :class:`lap3.samplers.cmaes.CMAStream`.
+"""CMA-ES baseline (appendix G), on pycma through :class:`lap3.samplers.cma_stream.CMAStream`.
 
 The first run starts at the space's ``x0`` with step size ``sigma`` (appendix G tunes it in
 {1, 2, 4, 8}, as for CEM). With ``restarts=True``, a run that pycma reports as stopped is replaced
@@ -14,7 +14,8 @@ import numpy as np
 
 from lap3._checks import check_config_fields
 from lap3.base import IntArray, Optimizer
-from lap3.samplers.cmaes import CMAStream, batch_popsize
+from lap3.samplers.cma_stream import CMAStream
+from lap3.samplers.cmaes import batch_popsize
 from lap3.space import FloatArray
 
 MAX_DOUBLINGS = 10

@@ -27,22 +27,15 @@ from lap3.base import IntArray, Optimizer
 from lap3.latents import LatentMap, make_latent
 from lap3.latents.realnvp import RealNVP
 from lap3.optimizers.lap3_checks import check_lap3_config
-from lap3.optimizers.polish import polish_run, polish_share, polish_start, polish_step
+from lap3.optimizers.lap3_sampler import inner_sampler
+from lap3.optimizers.polish import polish_due, polish_run, polish_share, polish_start, polish_step
 from lap3.partition.novelty import KnnNovelty, novelty_utility
 from lap3.partition.split import SplitConfig
 from lap3.partition.tree import Node, PartitionTree
 from lap3.partition.ucb import select_leaf
 from lap3.partition.view import PartitionView
-from lap3.samplers import (
-    CategoricalSampler,
-    CMAESSampler,
-    FlowSampler,
-    InnerSampler,
-    LeafContext,
-    TuRBOSampler,
-    UniformSampler,
-)
-from lap3.samplers.cmaes import CMAStream, resolve_stall
+from lap3.samplers import FlowSampler, InnerSampler, LeafContext
+from lap3.samplers.cma_stream import CMAStream
 from lap3.samplers.noise import sequence_noise
 from lap3.space import FloatArray
 
@@ -134,9 +127,16 @@ class LaP3Config:
             (x0, sigma0).
         elitist: Persistent CMA-ES runs keep their best point in the selection (pycma's
             ``CMA_elitist``): worse on BBOB f15-19 and 100-D Levy (docs/algorithm.md §6).
-        polish: Budget share of a final elitist CMA-ES run at the best sample (None: 0.5 with
+        boundary: How the CMA-ES runs keep to a box: ``"resample"`` (the default: draws outside
+            the box are replaced) or ``"transform"`` (pycma's bounds, the default until
+            2026-12-25; :class:`lap3.samplers.cma_stream.CMAStream`).
+        polish: Budget share of a final elitist CMA-ES run at the best sample (None: 0.65 with
             the CMA-ES sampler, else 0; :mod:`lap3.optimizers.polish`), when ``budget_hint``
             is known. The planning presets set 0.
+        polish_after: When the polish run starts: ``"mark"``, as soon as the share's mark is
+            passed; ``"retired"`` (the default), at the mark only once some CMA-ES run has
+            retired or stopped (else at the first such end after the mark, or never), so a
+            search whose first run is still improving goes on (docs/algorithm.md §6).
         budget_hint: The evaluation budget (:func:`lap3.minimize` and the planner set it).
         restrict_to_region: Reject candidates outside the leaf's region (LaMCTS); needs a
             latent computable from x.
@@ -214,7 +214,9 @@ class LaP3Config:
     stall: int | None = None
     restart: str = "leaf"
     elitist: bool = False
+    boundary: str = "resample"
     polish: float | None = None
+    polish_after: str = "retired"
     budget_hint: int | None = None
     restrict_to_region: bool = False
     max_depth: int = 64
@@ -266,30 +268,10 @@ class LaP3(Optimizer):
         if flow and self.dim < 2:
             raise ValueError("sampling_latent: 'realnvp' needs a space of dimension >= 2")
         sspace = FlowSampler.latent_space(self.dim) if flow else self.space
-        self.sampler: InnerSampler
-        if c.sampler == "cmaes":
-            self.sampler = CMAESSampler(sspace, srng, popsize=c.popsize, top_k=c.top_k,
-                                        sigma_mult=c.sigma_mult, sigma_min=c.sigma_min,
-                                        persist=c.persist, max_streams=c.max_streams,
-                                        first_from_prior=c.first_from_prior,
-                                        first_wide=c.first_wide, warm_start=c.warm_start,
-                                        stall=resolve_stall(c.stall, self.dim),
-                                        restart=c.restart, elitist=c.elitist,
-                                        noise_beta=c.noise_beta, horizon=c.horizon, suffix=c.suffix)
-        elif c.sampler == "turbo":
-            self.sampler = TuRBOSampler(sspace, srng, batch=c.turbo_batch, fit=c.turbo_fit,
-                                        max_regions=c.max_streams,
-                                        restart_design=c.turbo_restart_design)
-        elif c.sampler == "categorical":
-            assert c.categories is not None
-            if flow:
-                raise ValueError("sampler: 'categorical' searches the logits themselves; it "
-                                 "does not combine with sampling_latent='realnvp'")
-            self.sampler = CategoricalSampler(sspace, srng, c.categories, c.mutation_rate,
-                                              c.crossover, c.parents, schedule=c.mutation_schedule,
-                                              shift=c.shift, suffix=c.suffix)
-        else:
-            self.sampler = UniformSampler(sspace, srng)
+        if flow and c.sampler == "categorical":
+            raise ValueError("sampler: 'categorical' searches the logits themselves; it "
+                             "does not combine with sampling_latent='realnvp'")
+        self.sampler: InnerSampler = inner_sampler(c, sspace, srng)
         self.flow_sampler: FlowSampler | None = None
         if flow:
             frng = self.child_rng(_RNG_FLOW)
@@ -390,10 +372,10 @@ class LaP3(Optimizer):
     # -- ask/tell --------------------------------------------------------------------------
     def _ask(self, n: int, tickets: IntArray) -> FloatArray:
         c = self.config
-        if self._polish_at is not None and self.n_told and tickets[0] >= self._polish_at:
+        if polish_due(self._polish_at, c.polish_after, int(tickets[0]), self.n_told, self.sampler):
             if self._polish is None:  # the final phase (lap3.optimizers.polish)
                 self._polish = polish_run(self.space, self.child_rng(_RNG_POLISH), self.best_x,
-                                          polish_step(self.space, self.sampler))
+                                          polish_step(self.space, self.sampler), c.boundary)
             X, toks = self._polish.ask(n)
             self._ticket_info.update((int(t), (-1, [], tok)) for t, tok in zip(tickets, toks, strict=True))
             return X

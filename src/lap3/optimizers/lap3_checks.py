@@ -9,8 +9,10 @@ import numpy as np
 
 from lap3._checks import check_config_fields
 from lap3.latents import available_latents, is_latent_name
+from lap3.optimizers.polish import POLISH_AFTER
 from lap3.partition.tree import SPLIT_POLICIES
 from lap3.samplers.categorical import SCHEDULES
+from lap3.samplers.cma_stream import BOUNDARIES
 from lap3.samplers.cmaes import RESTARTS, WARM_STARTS
 from lap3.samplers.turbo import FITS
 
@@ -44,6 +46,9 @@ def check_lap3_config(cfg: LaP3Config) -> None:
             raise ValueError(f"{name}: expected a finite number >= 0, got {v!r}")
     if cfg.polish is not None and not (isinstance(cfg.polish, int | float) and 0 <= cfg.polish < 1):
         raise ValueError(f"polish: expected a budget share in [0, 1) or None, got {cfg.polish!r}")
+    if cfg.polish_after not in POLISH_AFTER:
+        raise ValueError(f"polish_after: expected one of {', '.join(map(repr, POLISH_AFTER))}, "
+                         f"got {cfg.polish_after!r}")
     if cfg.budget_hint is not None:
         pos_int("budget_hint", 1)
     for name in ("crossover", "shift", "suffix"):
@@ -80,6 +85,9 @@ def check_lap3_config(cfg: LaP3Config) -> None:
     if cfg.warm_start not in WARM_STARTS:
         raise ValueError(f"warm_start: expected one of {', '.join(map(repr, WARM_STARTS))}, got "
                          f"{cfg.warm_start!r}")
+    if cfg.boundary not in BOUNDARIES:
+        raise ValueError(f"boundary: expected one of {', '.join(map(repr, BOUNDARIES))}, got "
+                         f"{cfg.boundary!r}")
     if cfg.restart not in RESTARTS:
         raise ValueError(f"restart: expected one of {', '.join(map(repr, RESTARTS))}, got "
                          f"{cfg.restart!r}")

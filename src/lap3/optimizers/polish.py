@@ -1,17 +1,23 @@
 """The final elitist phase of LaP3's black-box search (``polish``; lap3, not in the paper; the
-default since 2026-12-25 with f = 0.5 and the CMA-ES sampler, off in the paper's and the
-planning presets).
+default since 2026-12-25 with the CMA-ES sampler, f = 0.65 and ``polish_after="retired"`` since
+that day's afternoon, off in the paper's and the planning presets).
 
 With ``polish=f`` and a known budget B (``budget_hint``, which :func:`lap3.minimize` fills in),
-LaP3 searches as usual for (1 - f) B evaluations and then spends the last f B on one elitist
-CMA-ES run (pycma's plus-selection, ``CMA_elitist``) started at the best sample. Its step size is
+LaP3 searches as usual for (1 - f) B evaluations and then spends what is left on one elitist
+CMA-ES run (pycma's plus-selection, ``CMA_elitist``) started at the best sample. With
+``polish_after="retired"`` it starts there only once a CMA-ES run of the search has ended
+(retired after its stall streak, or stopped): a first run still improving at the mark goes on,
+and the polish run begins when it ends, or never. Its step size is
 the mean per-coordinate standard deviation of the best live persistent CMA-ES run (the scale the
 search had reached around its best point), or, when none is alive, 2 % of the box's mean width
 (10 % of sigma0 on an unbounded space). The tree is no longer rebuilt or walked.
 
 An elitist run keeps its best point in every selection, so on a rugged landscape its step size
 falls and it climbs the basin it starts in, where a non-elitist run keeps wandering. On BBOB
-that is what helps the weakly structured multimodal functions (docs/algorithm.md §6).
+that is what helps the weakly structured multimodal functions. Where the landscape lets a
+non-elitist run converge (Schaffer's f17 and f18 at D = 40) its first run never retires within
+100 D evaluations, and cutting it short for the polish run cost regret: hence the wait
+(docs/algorithm.md §6).
 """
 
 from __future__ import annotations
@@ -21,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from lap3.samplers.cmaes import CMAStream
+from lap3.samplers.cma_stream import CMAStream
 from lap3.space import FloatArray, Space
 
 BOX_STEP = 0.02
@@ -30,7 +36,11 @@ PRIOR_STEP = 0.1
 """The same on an unbounded space, as a fraction of sigma0."""
 
 
-DEFAULT_SHARE = 0.5
+POLISH_AFTER = ("mark", "retired")
+"""When the polish run starts (``polish_after``): at the share's mark, or there once a CMA-ES run
+has ended (retired or stopped)."""
+
+DEFAULT_SHARE = 0.65
 """The share of ``polish=None`` with the CMA-ES sampler (chosen on BBOB, docs/algorithm.md §6)."""
 
 
@@ -51,6 +61,15 @@ def polish_start(total: int | None, fraction: float) -> int | None:
     return int(round((1.0 - fraction) * total))
 
 
+def polish_due(at: int | None, after: str, ticket: int, n_told: int, sampler: Any) -> bool:
+    """Whether the polish run starts (or goes on) at the ask whose first ticket is ``ticket``:
+    past the mark ``at`` with something told, and for ``after="retired"`` once a run of the
+    CMA-ES ``sampler`` has ended (its ``n_ended``). Once true it stays true."""
+    if at is None or not n_told or ticket < at:
+        return False
+    return after == "mark" or getattr(sampler, "n_ended", 0) > 0
+
+
 def polish_step(space: Space, sampler: Any) -> float:
     """The polish run's initial step size (see the module docstring): from the live runs of a
     CMA-ES ``sampler`` (its ``streams``, objects with ``best_value`` and ``cma``), if any."""
@@ -64,12 +83,14 @@ def polish_step(space: Space, sampler: Any) -> float:
 
 
 def polish_run(space: Space, rng: np.random.Generator, x: FloatArray | None,
-               sigma: float) -> CMAStream:
+               sigma: float, boundary: str = "transform") -> CMAStream:
     """The elitist CMA-ES run of the final phase, started at the best sample ``x`` with step
-    ``sigma`` (:data:`BOX_STEP` if that is not a positive number), on its own random stream;
+    ``sigma`` (:data:`BOX_STEP` if that is not a positive number), on its own random stream,
+    keeping to a box as ``boundary`` says (:class:`CMAStream`);
     asked and told in any batch sizes."""
     if x is None:
         raise ValueError("polish: no sample told yet to start from")
     if not (math.isfinite(sigma) and sigma > 0):
         sigma = BOX_STEP
-    return CMAStream(np.asarray(x, dtype=float), sigma, rng, space, options={"CMA_elitist": True})
+    return CMAStream(np.asarray(x, dtype=float), sigma, rng, space, options={"CMA_elitist": True},
+                     boundary=boundary)

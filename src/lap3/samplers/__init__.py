@@ -9,7 +9,8 @@ RealNVP flow's latent (:mod:`lap3.samplers.flow`, appendix F.7).
 
 from lap3.samplers.base import InnerSampler, LeafContext, RegionTest
 from lap3.samplers.categorical import CategoricalSampler
-from lap3.samplers.cmaes import CMAESSampler, CMAStream, warm_start
+from lap3.samplers.cma_stream import CMAStream
+from lap3.samplers.cmaes import CMAESSampler, warm_start
 from lap3.samplers.flow import FlowSampler
 from lap3.samplers.turbo import TuRBOSampler
 from lap3.samplers.uniform import UniformSampler

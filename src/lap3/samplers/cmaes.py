@@ -1,26 +1,18 @@
-"""CMA-ES as LaP3's inner sampler: warm-started streams inside the selected leaf.
-
-A batch-friendly wrapper around pycma's ``CMAEvolutionStrategy``.
-
-pycma updates its distribution once per generation of ``popsize`` samples. The wrapper hands out
-candidates one batch at a time (any size), collects their values in any order, and tells pycma a
-generation as soon as all of its members are known. Randomness comes from a
-``numpy.random.Generator`` passed in (pycma's ``randn`` option), never from numpy's global RNG.
+"""CMA-ES as LaP3's inner sampler: warm-started runs inside the selected leaf, each a
+:class:`lap3.samplers.cma_stream.CMAStream` (pycma asked and told in any batch sizes).
 """
 
 from __future__ import annotations
 
-import warnings
-from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
-import cma
 import numpy as np
 from numpy.typing import NDArray
 
 from lap3._numerics import mean_std
 from lap3.samplers.base import LeafContext, _in_region
+from lap3.samplers.cma_stream import CMAStream
 from lap3.samplers.noise import sequence_noise
 from lap3.space import FloatArray, Space
 
@@ -52,140 +44,6 @@ converging on Ackley, docs/algorithm.md §10)."""
 def resolve_stall(stall: int | None, dim: int) -> int:
     """``stall``, or :data:`STALL_PER_DIM` x ``dim`` when it is None."""
     return STALL_PER_DIM * int(dim) if stall is None else int(stall)
-
-
-class CMAStream:
-    """One CMA-ES run whose candidates are asked and told in arbitrary batch sizes.
-
-    Args:
-        x0: Initial mean, shape (D,).
-        sigma0: Initial step size.
-        rng: Random generator used for all of pycma's normal samples.
-        space: Search space (a box becomes pycma's bounds).
-        popsize: Population size (None: pycma's default 4 + 3 ln D).
-        options: Extra pycma options.
-    """
-
-    def __init__(
-        self,
-        x0: FloatArray,
-        sigma0: float,
-        rng: np.random.Generator,
-        space: Space,
-        popsize: int | None = None,
-        options: dict[str, Any] | None = None,
-    ) -> None:
-        self._rng = rng
-        opts: dict[str, Any] = {
-            "randn": self._randn,
-            "seed": np.nan,
-            "verbose": -9,
-            "verb_disp": 0,
-            "verb_log": 0,
-            "tolfun": 0.0,
-            "tolfunhist": 0.0,
-            "tolflatfitness": 1e9,
-            "tolstagnation": int(1e9),
-            # pycma switches to TPA step-size adaptation at high dimension, which needs each
-            # generation told before the next is asked; CSA allows generations in flight.
-            "AdaptSigma": cma.sigma_adaptation.CMAAdaptSigmaCSA,
-        }
-        self._maxstd: float | None = None
-        if space.lower is not None and space.upper is not None:
-            opts["bounds"] = [space.lower.tolist(), space.upper.tolist()]
-            if space.dim == 1:
-                # pycma caps each std at a third of the bound range by rescaling a diagonal
-                # that does not exist in 1-D ("not yet initialized (dimension needed)"); the
-                # same cap is applied to sigma after each tell instead.
-                opts["maxstd"] = np.inf
-                self._maxstd = float(space.upper[0] - space.lower[0]) / 3.0
-        if popsize is not None:
-            opts["popsize"] = int(popsize)
-        if options:
-            opts.update(options)
-            if "maxstd" in options:
-                self._maxstd = None
-        x0 = np.asarray(x0, dtype=float)
-        if space.lower is not None and space.upper is not None:
-            # pycma rejects an initial mean on the boundary; keep it strictly inside.
-            eps = 1e-9 * (space.upper - space.lower)
-            x0 = np.clip(x0, space.lower + eps, space.upper - eps)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            self.es = cma.CMAEvolutionStrategy(x0, float(sigma0), opts)
-        self.popsize = int(self.es.popsize)
-        self._queue: deque[tuple[int, int]] = deque()
-        self._gens: dict[int, dict[str, Any]] = {}
-        self._next_gen = 0
-        self.n_generations = 0
-        self.best_value = float("inf")
-
-    def _randn(self, *shape: int) -> FloatArray:
-        return self._rng.standard_normal(shape)
-
-    @property
-    def sigma(self) -> float:
-        """Current overall step size."""
-        return float(self.es.sigma)
-
-    @property
-    def mean(self) -> FloatArray:
-        """Current distribution mean."""
-        return np.asarray(self.es.mean, dtype=float).copy()
-
-    def stopped(self) -> bool:
-        """Whether pycma reports a termination condition (e.g. step size collapsed)."""
-        if self.sigma < 1e-12:
-            return True
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            return bool(self.es.stop())
-
-    def ask(self, n: int) -> tuple[FloatArray, list[tuple[int, int]]]:
-        """``n`` candidates and their ids (generation, member)."""
-        out: list[FloatArray] = []
-        ids: list[tuple[int, int]] = []
-        while len(out) < n:
-            if not self._queue:
-                self._new_generation()
-            g, j = self._queue.popleft()
-            out.append(self._gens[g]["X"][j])
-            ids.append((g, j))
-        return np.array(out), ids
-
-    def _new_generation(self) -> None:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            sols = self.es.ask()
-        X = np.array(sols, dtype=float)
-        g = self._next_gen
-        self._next_gen += 1
-        self._gens[g] = {"X": X, "raw": sols, "vals": np.full(len(X), np.nan), "left": len(X)}
-        self._queue.extend((g, j) for j in range(len(X)))
-
-    def tell(self, ids: list[tuple[int, int]], values: FloatArray) -> None:
-        """Record values (finite, minimised) for candidates previously asked."""
-        for (g, j), val in zip(ids, values, strict=True):
-            gen = self._gens.get(g)
-            if gen is None or not np.isnan(gen["vals"][j]):
-                continue  # unknown or already told: ignore duplicates
-            gen["vals"][j] = float(val)
-            gen["left"] -= 1
-            self.best_value = min(self.best_value, float(val))
-            if gen["left"] == 0:
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore")
-                    if getattr(self.es, "_flgtelldone", False):
-                        # Several generations were in flight and one was told already:
-                        # pycma insists on ask/tell alternation, so re-open the iteration.
-                        self.es.ask()
-                    self.es.tell(gen["raw"], gen["vals"].tolist())
-                if self._maxstd is not None:
-                    std = float(self.es.stds[0])
-                    if std > self._maxstd:
-                        self.es.sigma *= self._maxstd / std
-                self.n_generations += 1
-                del self._gens[g]
 
 
 WARM_STARTS = ("recombine", "cma", "diagonal")
@@ -327,6 +185,7 @@ class CMAESSampler:
             instead: it keeps that sample's first t steps, t uniform in 1 .. ``horizon`` - 1,
             and the Gaussian draw's steps from t on (:meth:`continue_best`). Persistent
             pycma runs' candidates are never changed.
+        boundary: How persistent runs keep to a box (:class:`CMAStream`).
     """
 
     def __init__(self, space: Space, rng: np.random.Generator, popsize: int | None = None,
@@ -335,8 +194,9 @@ class CMAESSampler:
                  first_from_prior: bool = False, first_wide: bool = False,
                  warm_start: str = "recombine", stall: int = 0, restart: str = "leaf",
                  elitist: bool = False, noise_beta: float = 0.0, horizon: int | None = None,
-                 suffix: float = 0.0) -> None:
+                 suffix: float = 0.0, boundary: str = "transform") -> None:
         self.space = space
+        self.boundary = boundary
         self.suffix = float(suffix)
         self.noise_beta = float(noise_beta)
         self.horizon = horizon
@@ -361,6 +221,7 @@ class CMAESSampler:
         self.restart = restart
         self.elitist = bool(elitist)
         self.n_retired = 0  # runs retired for stalling
+        self.n_ended = 0  # runs retired or stopped by pycma
         self.streams: dict[int, _Stream] = {}
         self._leaf_stream: dict[tuple[int, ...], int] = {}
         self._next_id = 0
@@ -425,6 +286,7 @@ class CMAESSampler:
     def _match_or_create(self, ctx: LeafContext, n: int) -> int | None:
         for dead in [k for k, s in self.streams.items() if self._done(s)]:
             self.n_retired += not self.streams[dead].cma.stopped()
+            self.n_ended += 1
             del self.streams[dead]
         if self.streams:
             sids = np.array(list(self.streams))
@@ -462,7 +324,8 @@ class CMAESSampler:
         # a persistent run starts isotropic (a diagonal warm start's mean step)
         popsize = batch_popsize(self.space.dim, n, self.popsize)  # no batch over two generations
         cma = CMAStream(mean, float(np.mean(sigma)), self.rng, self.space, popsize=popsize,
-                        options={"CMA_elitist": True} if self.elitist else None)
+                        options={"CMA_elitist": True} if self.elitist else None,
+                        boundary=self.boundary)
         sid = self._next_id
         self._next_id += 1
         anchor = int(ctx.indices[best_local])
