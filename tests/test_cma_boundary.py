@@ -115,3 +115,49 @@ def test_resampling_lets_the_step_shrink_on_weierstrass(seed: int) -> None:
         regret[boundary] = best - prob.optimum.y
         assert np.all(np.abs(X) <= 5)
     assert regret["resample"] < 8 < 20 < regret["transform"], regret
+
+
+def _one_at_a_time(run: CMAStream) -> list[np.ndarray]:
+    """The oracle: pycma's generation, then for each candidate outside the box (in order) one
+    ``ask(1)`` after another until one lands inside, at most RESAMPLE_TRIES (unclipped)."""
+    lo, hi = run.space.lower, run.space.upper
+    sols = run.es.ask()
+    for j, x in enumerate(sols):
+        tries = 0
+        while tries < RESAMPLE_TRIES and not np.all((x >= lo) & (x <= hi)):
+            x = run.es.ask(1)[0]
+            tries += 1
+        sols[j] = x
+    return sols
+
+
+@pytest.mark.parametrize(("x0", "sigma"), [(0.9, 0.3), (0.99, 0.5), (0.5, 50.0)])
+def test_block_draws_give_the_one_at_a_time_candidates_and_stream(x0: float, sigma: float) -> None:
+    """Near a corner most draws fall outside (and with step 50 nearly all, so candidates run
+    out of tries): the block-wise redraws give the same candidates as drawing one at a time,
+    and leave the random stream where the one-at-a-time draws do."""
+    space = Space.box(np.zeros(4), np.ones(4))
+    a = CMAStream(np.full(4, x0), sigma, np.random.default_rng(9), space, boundary="resample")
+    b = CMAStream(np.full(4, x0), sigma, np.random.default_rng(9), space, boundary="resample")
+    for _ in range(3):
+        X, ids = a.ask(a.popsize)
+        raw = _one_at_a_time(b)
+        np.testing.assert_allclose(X, np.clip(raw, 0, 1), rtol=0, atol=1e-12)
+        assert a._rng.standard_normal() == b._rng.standard_normal()
+        values = ((X - 0.8) ** 2).sum(axis=1)
+        a.tell(ids, values)
+        b.es.tell(raw, values.tolist())  # pycma is told its own draws, clipped or not
+
+
+def test_redraws_take_a_few_pycma_calls_not_one_per_draw() -> None:
+    """At a corner of a 20-D box almost no draw lands inside, so each of the generation's
+    candidates uses all RESAMPLE_TRIES draws (1200 in all); pycma is asked in doubling blocks."""
+    d = 20
+    space = Space.box(np.zeros(d), np.ones(d))
+    run = CMAStream(np.full(d, 1.0), 0.5, np.random.default_rng(0), space, boundary="resample")
+    calls = []
+    ask = run.es.ask
+    run.es.ask = lambda *a, **k: calls.append(a) or ask(*a, **k)  # type: ignore[method-assign]
+    X, _ = run.ask(run.popsize)
+    assert len(calls) <= 10, len(calls)
+    assert np.all((X >= 0) & (X <= 1)) and np.isin(X, [0.0, 1.0]).any(axis=1).all()

@@ -143,13 +143,7 @@ class CMAStream:
             warnings.simplefilter("ignore")
             sols = self.es.ask()
             if self._resample:
-                lo, hi = self.space.lower, self.space.upper
-                for j, x in enumerate(sols):
-                    tries = 0
-                    while tries < RESAMPLE_TRIES and not np.all((x >= lo) & (x <= hi)):
-                        x = self.es.ask(1)[0]
-                        tries += 1
-                    sols[j] = x
+                sols = self._redraw_outside(sols)
         X = np.array(sols, dtype=float)
         if self._resample:
             X = self.space.clip(X)  # after RESAMPLE_TRIES draws outside: the nearest point
@@ -157,6 +151,36 @@ class CMAStream:
         self._next_gen += 1
         self._gens[g] = {"X": X, "raw": sols, "vals": np.full(len(X), np.nan), "left": len(X)}
         self._queue.extend((g, j) for j in range(len(X)))
+
+    def _redraw_outside(self, sols: list[FloatArray]) -> list[FloatArray]:
+        """``sols`` with each candidate outside the box replaced by the next draw inside it, in
+        order, at most :data:`RESAMPLE_TRIES` draws per candidate. The draws come from pycma in
+        blocks (one ``ask`` per block, not per draw), and the random stream is then set to
+        where one draw at a time would have left it, so the result is the one-at-a-time one."""
+        assert self.space.lower is not None and self.space.upper is not None
+        lo, hi = self.space.lower, self.space.upper
+        X = np.asarray(sols, dtype=float)
+        bad = np.flatnonzero(~np.all((X >= lo) & (X <= hi), axis=1))
+        if not bad.size:
+            return sols
+        state = self._rng.bit_generator.state
+        draws = np.empty((0, X.shape[1]))
+        inside = np.empty(0, dtype=bool)
+        k = 0  # draws used so far
+        for j in bad:
+            stop = k + RESAMPLE_TRIES  # this candidate's last draw, exclusive
+            while True:
+                hit = np.flatnonzero(inside[k:stop])
+                if hit.size or len(draws) >= stop:
+                    break
+                more = np.asarray(self.es.ask(max(len(draws), 2 * bad.size)), dtype=float)
+                draws = np.concatenate([draws, more])
+                inside = np.concatenate([inside, np.all((more >= lo) & (more <= hi), axis=1)])
+            k = k + int(hit[0]) + 1 if hit.size else stop
+            X[j] = draws[k - 1]
+        self._rng.bit_generator.state = state
+        self._rng.standard_normal((k, X.shape[1]))  # the k draws one at a time would have used
+        return list(X)
 
     def tell(self, ids: list[tuple[int, int]], values: FloatArray) -> None:
         """Record values (finite, minimised) for candidates previously asked."""
