@@ -31,7 +31,7 @@ class CMAStream:
         x0: Initial mean, shape (D,).
         sigma0: Initial step size.
         rng: Random generator used for all of pycma's normal samples.
-        space: Search space (a box becomes pycma's bounds).
+        space: Search space (a box is kept as ``boundary`` says).
         popsize: Population size (None: pycma's default 4 + 3 ln D).
         options: Extra pycma options.
         boundary: How a box is kept (:data:`BOUNDARIES`): ``"transform"``, pycma's ``bounds``
