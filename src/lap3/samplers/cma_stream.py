@@ -40,8 +40,9 @@ class CMAStream:
             same generation, up to :data:`RESAMPLE_TRIES` times, then clipped (as the
             ``cmaes`` package that optuna uses). Under the transform the mean can drift past a
             face, where the function is flat along that coordinate and the step size stops
-            shrinking: on BBOB's Weierstrass (f16) at D = 40 one run from the centre ended at
-            regret 36 with it and 2.6 with resampling (docs/algorithm.md §6).
+            shrinking: on BBOB's Weierstrass (f16) at D = 40 single runs from the centre ended
+            at a geometric mean regret of 36 with it and 2.6 with resampling (docs/algorithm.md
+            §6).
     """
 
     def __init__(
