@@ -159,15 +159,12 @@ def run_optuna(f: Counted, dim: int, seed: int) -> None:
 
 def variant_options(options: dict[str, Any], dim: int) -> dict[str, Any]:
     """A ``--variant``'s LaP3 options at dimension ``dim`` (``stall_per_dim``: stall = k D;
-    ``polish_wait_per_dim``: polish_wait = k D;
     ``popsize_mult``: CMA-ES population k (4 + floor(3 ln D)), pycma's default times k)."""
     from lap3.samplers.cmaes import batch_popsize
 
     out = dict(options)
     if "stall_per_dim" in out:
         out["stall"] = int(out.pop("stall_per_dim") * dim)
-    if "polish_wait_per_dim" in out:
-        out["polish_wait"] = int(out.pop("polish_wait_per_dim") * dim)
     if "popsize_mult" in out:  # one candidate per ask: batch_popsize is pycma's default
         out["popsize"] = int(round(out.pop("popsize_mult") * batch_popsize(dim, 1)))
     return out
@@ -309,8 +306,7 @@ def main() -> None:
     ap.add_argument("--report", action="store_true", help="report the stored runs only")
     ap.add_argument("--variant", action="append", default=[], metavar="NAME=JSON",
                     help="an extra LaP3 label and its options, e.g. 'lap3-cp0={\"cp\": 0}' "
-                         "(repeatable; \"stall_per_dim\": k sets stall = k D, \"polish_wait_per_dim\": "
-                         "k polish_wait = k D, "
+                         "(repeatable; \"stall_per_dim\": k sets stall = k D, "
                          "\"popsize_mult\": k the CMA-ES population to k times pycma's)")
     args = ap.parse_args()
     try:

@@ -191,3 +191,16 @@ def test_polish_after_resumes_exactly() -> None:
 def test_bad_polish_after_is_named() -> None:
     with pytest.raises(ValueError, match="polish_after"):
         LaP3Config(polish_after="later")
+
+
+def test_a_mark_at_zero_waits_for_a_told_sample() -> None:
+    """With a share so large that the mark is the first evaluation, the polish run has no best
+    sample to start from until one is told: the first ask is the initial design."""
+    space = Space.box(np.zeros(3), np.ones(3))
+    opt = LaP3(space, seed=0, config=LaP3Config(polish=0.99, budget_hint=10, n_init=4,
+                                                polish_after="mark"))
+    X = opt.ask(2)
+    assert opt._polish is None
+    opt.tell(X, sphere(X))
+    opt.ask(2)
+    assert opt._polish is not None
