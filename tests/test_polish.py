@@ -204,3 +204,14 @@ def test_a_mark_at_zero_waits_for_a_told_sample() -> None:
     opt.tell(X, sphere(X))
     opt.ask(2)
     assert opt._polish is not None
+
+
+def test_after_retired_sees_the_runs_inside_a_flow_latent() -> None:
+    """With ``sampling_latent="realnvp"`` the CMA-ES runs live inside the flow sampler; a run
+    retired there starts the polish run as it would without the flow."""
+    space = Space.box(np.zeros(4), np.ones(4))
+    opt = LaP3(space, seed=1, config=LaP3Config(sampling_latent="realnvp", budget_hint=160,
+                                                n_init=20, polish=0.5, stall=4, flow_steps=5))
+    start = _run_until(opt, rastrigin, 160)
+    assert opt.flow_sampler is not None and opt.flow_sampler.inner.n_ended >= 1
+    assert start is not None and start >= 80

@@ -67,6 +67,12 @@ class FlowSampler:
         else:
             self.inner.on_rebuild()
 
+    @property
+    def n_ended(self) -> int:
+        """The inner sampler's CMA-ES runs that have ended (0 for other samplers), which the
+        polish run's ``polish_after="retired"`` waits for. Runs reset at a refit do not count."""
+        return int(getattr(self.inner, "n_ended", 0))
+
     def on_rebuild(self) -> None:
         """Forwarded to the inner sampler."""
         self._zcache = None
