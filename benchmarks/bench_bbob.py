@@ -23,7 +23,8 @@ interrupted run resumes.
 
 Methods: ``lap3`` (``lap3.minimize``'s default method and options; since 2026-12-25 with the
 final polish run, from that day's afternoon with resampling at the box's faces and the polish
-run on the last 65 % once a CMA-ES run has retired), ``lap3-before`` (its defaults until
+run on the last 65 % once a CMA-ES run has retired, from that evening with a diagonal
+covariance in the polish run), ``lap3-before`` (its defaults until
 2026-12-24, written out: 50 initial samples, Cp 0.001, the first CMA-ES run warm-started in
 the best leaf with step multiplier 1, no retirement, no polish, pycma's box transform),
 ``lap3-turbo`` (its TuRBO inner solver, no polish),
@@ -31,7 +32,9 @@ the best leaf with step multiplier 1, no retirement, no polish, pycma's box tran
 in [-4, 4]^D, sigma0 2, box-bounded), ``ngopt`` (nevergrad's NGOpt, one ask at a time),
 ``optuna-cma`` (optuna's ``CmaEsSampler`` with IPOP restarts). ``--variant NAME=JSON`` adds a
 LaP3 label with its options, stored in each record, so a file's variants are reported and
-resumed by name. In ``bbob.jsonl``: ``lap3-pol50`` (the default of 2026-12-25 until that
+resumed by name. In ``bbob.jsonl``: ``lap3-polfull`` (the default of 2026-12-25's afternoon,
+whose polish run had a full covariance, ``{"polish_covariance": "full"}``; its records carried
+the label ``lap3`` until that evening), ``lap3-pol50`` (the default of 2026-12-25 until that
 afternoon: pycma's box transform, the polish run on the last half from its mark),
 ``lap3-nopolish`` (``{"polish": 0}``: the default of
 2026-12-24, whose records carried the label ``lap3`` until 2026-12-25), ``lap3-pol35``
@@ -40,7 +43,8 @@ afternoon: pycma's box transform, the polish run on the last half from its mark)
 ``lap3-turbo-warm-sk`` (TuRBO with scikit-learn's GP; ``-warm``: as it was until 2026-12-24). The
 variants measured before 2026-12-25 ran without the polish run, and their stored options say so
 (``"polish": 0.0``); those measured before resampling became the default say
-``"boundary": "transform"`` (and ``"polish_after": "mark"`` where they polish).
+``"boundary": "transform"`` (and ``"polish_after": "mark"`` where they polish); every variant
+that polishes says ``"polish_covariance": "full"`` if it ran before the diagonal polish run.
 """
 
 from __future__ import annotations
@@ -217,13 +221,19 @@ def _ranks(values: np.ndarray) -> np.ndarray:
     return np.asarray(rankdata(values, axis=1), dtype=float)
 
 
+def _width(methods: list[str]) -> int:
+    """A report column's width: 13, or more for a long label."""
+    return max(13, 2 + max(map(len, methods), default=0))
+
+
 def table(rows: list[dict[str, Any]], methods: list[str], dims: list[int]) -> None:
     """Median rank, regret ratio to pycma and seconds per run, per dimension and group."""
     by = {(r["fid"], r["dim"], r["instance"], r["method"]): r for r in rows}
+    W = _width(methods)
     cma_methods = [m for m in ("cma-ipop", "cma-bipop") if m in methods]
     for dim in dims:
         print(f"\nD = {dim} (budget {rows[0]['budget'] // rows[0]['dim'] if rows else '?'} x D)")
-        head = f"{'group':40s}" + "".join(f"{m:>13s}" for m in methods)
+        head = f"{'group':40s}" + "".join(f"{m:>{W}s}" for m in methods)
         print("median rank over the group's problems (1 is best); problems")
         print(head + f"{'problems':>9s}")
         for name, fids in GROUPS.items():
@@ -233,7 +243,7 @@ def table(rows: list[dict[str, Any]], methods: list[str], dims: list[int]) -> No
                 continue
             R = np.array([[by[(f, dim, i, m)]["regret"] for m in methods] for f, i in probs])
             med = np.median(_ranks(np.maximum(R, 1e-8)), axis=0)
-            print(f"{name:40s}" + "".join(f"{v:13.1f}" for v in med) + f"{len(probs):9d}")
+            print(f"{name:40s}" + "".join(f"{v:{W}.1f}" for v in med) + f"{len(probs):9d}")
         if cma_methods:
             print(f"geometric mean of regret / best of {' and '.join(cma_methods)} (floored at 1e-8)")
             print(head)
@@ -247,11 +257,11 @@ def table(rows: list[dict[str, Any]], methods: list[str], dims: list[int]) -> No
                         ref = [by[(f, d, i, c)]["regret"] for c in cma_methods if (f, d, i, c) in by]
                         if ref:
                             ratios.append(math.log(max(r["regret"], 1e-8) / max(min(ref), 1e-8)))
-                    cells.append(f"{math.exp(np.mean(ratios)):13.3g}" if ratios else f"{'—':>13s}")
+                    cells.append(f"{math.exp(np.mean(ratios)):{W}.3g}" if ratios else f"{'—':>{W}s}")
                 print(f"{name:40s}" + "".join(cells))
         walls = [np.median([r["wall"] for (f, d, i, m), r in by.items() if d == dim and m == mm] or [np.nan])
                  for mm in methods]
-        print(f"{'median seconds per run':40s}" + "".join(f"{w:13.2f}" for w in walls))
+        print(f"{'median seconds per run':40s}" + "".join(f"{w:{W}.2f}" for w in walls))
 
 
 def ecdf(rows: list[dict[str, Any]], methods: list[str], dims: list[int], png: Path) -> None:
@@ -263,6 +273,8 @@ def ecdf(rows: list[dict[str, Any]], methods: list[str], dims: list[int], png: P
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, len(dims), figsize=(5 * len(dims), 4), squeeze=False)
+    final: dict[int, dict[str, float]] = {}
+    W = _width(methods)
     for ax, dim in zip(axes[0], dims, strict=True):
         for m in methods:
             runs = [r for r in rows if r["dim"] == dim and r["method"] == m and "curve" in r]
@@ -271,9 +283,13 @@ def ecdf(rows: list[dict[str, Any]], methods: list[str], dims: list[int], png: P
             at = np.asarray(runs[0]["at"], dtype=float) / dim
             C = np.array([r["curve"] for r in runs])  # (runs, checkpoints)
             hit = (C[:, :, None] <= TARGETS[None, None, :]).mean(axis=(0, 2))
-            ax.step(at, hit, where="post", label=f"{m} ({len(runs)})")
+            main = m == "lap3"  # the default, drawn on top
+            ax.step(at, hit, where="post", label=f"{m} ({len(runs)})", lw=2.2 if main else 1.2,
+                    zorder=3 if main else 2)
+            final.setdefault(dim, {})[m] = float(hit[-1])
         ax.set_xscale("log")
-        ax.set_ylim(0, 1)
+        top = max(final.get(dim, {}).values(), default=1.0)
+        ax.set_ylim(0, min(1.0, 1.15 * top + 0.02))  # the curves end far below 1 at 100 D
         ax.set_xlabel("evaluations / D")
         ax.set_ylabel("fraction of (problem, target) pairs")
         ax.set_title(f"BBOB f1-f24, D = {dim}")
@@ -282,6 +298,10 @@ def ecdf(rows: list[dict[str, Any]], methods: list[str], dims: list[int], png: P
     fig.tight_layout()
     png.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(png, dpi=110)
+    print("\nfraction of (problem, target) pairs reached at the full budget")
+    print(f"{'D':>4s}" + "".join(f"{m:>{W}s}" for m in methods))
+    for dim, by in final.items():
+        print(f"{dim:4d}" + "".join(f"{by[m]:{W}.3f}" if m in by else f"{'':{W}s}" for m in methods))
     print(f"\nECDF picture: {png}")
 
 
@@ -302,7 +322,9 @@ def main() -> None:
     ap.add_argument("--budget-factor", type=int, default=100, help="evaluations per dimension")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", default="benchmarks/results/bbob.jsonl")
-    ap.add_argument("--png", default="benchmarks/results/bbob_ecdf.png")
+    ap.add_argument("--png", default=None,
+                    help="the ECDF picture (default: --out's name with _ecdf.png, so a tuning "
+                         "file's runs do not overwrite benchmarks/results/bbob_ecdf.png)")
     ap.add_argument("--report", action="store_true", help="report the stored runs only")
     ap.add_argument("--variant", action="append", default=[], metavar="NAME=JSON",
                     help="an extra LaP3 label and its options, e.g. 'lap3-cp0={\"cp\": 0}' "
@@ -354,7 +376,8 @@ def main() -> None:
           f"{args.budget_factor} x D; regret = best - optimum")
     table(rows, methods, dims)
     if any("curve" in r for r in rows):
-        ecdf(rows, methods, dims, Path(args.png))
+        png = Path(args.png) if args.png else out.with_name(f"{out.stem}_ecdf.png")
+        ecdf(rows, methods, dims, png)
 
 
 if __name__ == "__main__":

@@ -168,18 +168,22 @@ def method_options(label: str, task: str) -> tuple[str, dict[str, Any], str, flo
 
 
 def _field(label: str, mod: str) -> dict[str, Any]:
-    """A ``<LaP3Config field>=<JSON value>`` modifier (``top_k=10``, ``sigma_mult=0.67``)."""
+    """A ``<LaP3Config field>=<JSON value>`` modifier (``top_k=10``, ``sigma_mult=0.67``); a
+    field whose default is a string also takes a bare word (``polish_after=mark``)."""
     import dataclasses
     import json
 
     from lap3.optimizers.lap3 import LaP3Config
 
     key, _, raw = mod.partition("=")
-    if key not in {f.name for f in dataclasses.fields(LaP3Config)}:
+    fields = {f.name: f for f in dataclasses.fields(LaP3Config)}
+    if key not in fields:
         raise ValueError(f"label {label!r}: {key!r} is not a LaP3Config field")
     try:
         return {key: json.loads(raw)}
     except json.JSONDecodeError:
+        if isinstance(fields[key].default, str):
+            return {key: raw}
         raise ValueError(f"label {label!r}: the value of {key!r} is not JSON: {raw!r}") from None
 
 

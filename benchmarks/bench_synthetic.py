@@ -44,8 +44,10 @@ CASES = {  # name: (function, dim, budget, paper LaP3 value from table 4)
     "ackley-100": ("ackley", 100, 10000, 0.46),
     "levy-100": ("levy", 100, 10000, 11.95),
 }
-TRANSFORM: dict[str, Any] = {"boundary": "transform", "polish_after": "mark"}
-"""How the defaults before 2026-12-25's afternoon kept to the box and started the polish run."""
+TRANSFORM: dict[str, Any] = {"boundary": "transform", "polish_after": "mark",
+                             "polish_covariance": "full"}
+"""How the defaults before 2026-12-25's afternoon kept to the box and started the polish run
+(with a full covariance, as every default until that evening)."""
 METHODS = ["lap3", "lamcts", "cmaes", "cem", "voo", "random", "ngopt"]
 LABELS: dict[str, tuple[str, dict[str, Any]]] = {  # extra labels: (method, options)
     # the paper's inner solver in 20-D (table 4), on the tree settings it was measured with
@@ -58,6 +60,8 @@ LABELS: dict[str, tuple[str, dict[str, Any]]] = {  # extra labels: (method, opti
     "lap3-nopolish": ("lap3", {**TRANSFORM, "polish": 0.0}),
     "lap3-pol35": ("lap3", {**TRANSFORM, "polish": 0.35}),
     "lap3-pol50": ("lap3", {**TRANSFORM, "polish": 0.5}),
+    # the default of 2026-12-25's afternoon: the polish run with a full covariance
+    "lap3-polfull": ("lap3", {"polish_covariance": "full"}),
 }
 
 
@@ -159,7 +163,8 @@ def report(rows: list[dict[str, Any]], cases: list[str], methods: list[str], see
     for case in cases:
         paper = CASES[case][3]
         print(f"\n{case} (budget {CASES[case][2]}; paper LaP3 {paper})")
-        print(f"  {'method':8s} {'median regret':>14s} {'mean':>9s} {'median s/run':>13s} "
+        w = max(8, *map(len, methods))
+        print(f"  {'method':{w}s} {'median regret':>14s} {'mean':>9s} {'median s/run':>13s} "
               f"{'overhead ms/eval':>17s}")
         stats: dict[str, tuple[float, float]] = {}
         for m in methods:
@@ -170,7 +175,7 @@ def report(rows: list[dict[str, Any]], cases: list[str], methods: list[str], see
             wall = np.median([r["wall"] for r in rs])
             ovh = 1e3 * np.median([r["overhead_per_eval"] for r in rs])
             stats[m] = (float(np.median(reg)), float(ovh))
-            print(f"  {m:8s} {np.median(reg):14.4g} {reg.mean():9.4g} {wall:13.2f} {ovh:17.3f}"
+            print(f"  {m:{w}s} {np.median(reg):14.4g} {reg.mean():9.4g} {wall:13.2f} {ovh:17.3f}"
                   f"   (n={len(rs)})")
         if "lap3" in stats:
             reg, ovh = stats["lap3"]

@@ -113,6 +113,9 @@ def test_every_label_of_the_new_tables_parses() -> None:
         bench_nav.method_options("lap3-ar-strict-topk=10", "MazeS4")
     with pytest.raises(ValueError, match="not JSON"):
         bench_nav.method_options("lap3-ar-strict-top_k=ten", "MazeS4")
+    old = bench_nav.method_options(
+        "lap3-ar-strict-polish=0.25-polish_after=mark-polish_covariance=full", "MazeS4")[1]
+    assert (old["polish_after"], old["polish_covariance"]) == ("mark", "full")
     warm = bench_nav.method_options("lap3-ar-turbowarm-strict", "MazeS4")
     assert {"sampler": "turbo", "turbo_fit": "warm", "turbo_restart_design": 0}.items() <= \
         warm[1].items()

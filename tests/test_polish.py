@@ -215,3 +215,47 @@ def test_after_retired_sees_the_runs_inside_a_flow_latent() -> None:
     start = _run_until(opt, rastrigin, 160)
     assert opt.flow_sampler is not None and opt.flow_sampler.inner.n_ended >= 1
     assert start is not None and start >= 80
+
+
+def _polished(covariance: str | None) -> Any:
+    """pycma's state at the end of a polish run on a rotated ellipsoid in 4-D (400 evaluations,
+    the last 200 polishing), with ``polish_covariance`` as given (None: the default)."""
+    d = 4
+    R = np.linalg.qr(np.random.default_rng(0).normal(size=(d, d)))[0]
+
+    def ellipsoid(X: np.ndarray) -> np.ndarray:
+        Z = (np.atleast_2d(X) - 0.5) @ R.T
+        return (Z ** 2 * np.logspace(0, 4, d)).sum(axis=1)
+
+    extra = {} if covariance is None else {"polish_covariance": covariance}
+    opt = LaP3(Space.box(np.zeros(d), np.ones(d)), seed=0, config=LaP3Config(
+        polish=0.5, budget_hint=400, n_init=20, polish_after="mark", **extra))
+    while opt.n_told < 400:
+        X = opt.ask(4)
+        opt.tell(X, ellipsoid(X))
+    assert opt._polish is not None
+    return opt._polish.es
+
+
+def test_the_polish_run_is_diagonal_by_default_and_full_on_request() -> None:
+    """The default polish run adapts one scale per coordinate and no correlations (pycma's
+    ``CMA_diagonal``); with ``"full"`` it learns the ellipsoid's rotation (docs/algorithm.md §6)."""
+    assert LaP3Config().polish_covariance == "diagonal"
+    diag = _polished(None)
+    assert diag.sm.covariance_matrix is None  # no full matrix kept
+    scales = np.asarray(diag.sigma_vec.scaling)
+    assert scales.shape == (4,) and scales.max() / scales.min() > 1.5  # adapted per coordinate
+    full = _polished("full")
+    C = np.asarray(full.sm.covariance_matrix)
+    corr = C / np.sqrt(np.outer(np.diag(C), np.diag(C)))
+    assert np.abs(corr[np.triu_indices(4, 1)]).max() > 0.5  # correlations learnt
+    assert np.all(np.asarray(full.sigma_vec.scaling) == 1.0)
+
+
+def test_polish_covariance_resumes_exactly_and_bad_values_are_named() -> None:
+    space = Space.box(np.zeros(3), np.ones(3))
+    for covariance in ("diagonal", "full"):
+        assert_resumes_exactly("lap3", space, sphere, 30, q=3, polish=0.4, budget_hint=90,
+                               n_init=12, polish_after="mark", polish_covariance=covariance)
+    with pytest.raises(ValueError, match="polish_covariance"):
+        LaP3Config(polish_covariance="sep")

@@ -137,6 +137,8 @@ class LaP3Config:
             passed; ``"retired"`` (the default), at the mark only once some CMA-ES run has
             retired or stopped (else at the first such end after the mark, or never), so a
             search whose first run is still improving goes on (docs/algorithm.md §6).
+        polish_covariance: The polish run's covariance: ``"diagonal"`` (the default since
+            2026-12-25's evening) or ``"full"`` (docs/algorithm.md §6).
         budget_hint: The evaluation budget (:func:`lap3.minimize` and the planner set it).
         restrict_to_region: Reject candidates outside the leaf's region (LaMCTS); needs a
             latent computable from x.
@@ -217,6 +219,7 @@ class LaP3Config:
     boundary: str = "resample"
     polish: float | None = None
     polish_after: str = "retired"
+    polish_covariance: str = "diagonal"
     budget_hint: int | None = None
     restrict_to_region: bool = False
     max_depth: int = 64
@@ -375,7 +378,8 @@ class LaP3(Optimizer):
         if polish_due(self._polish_at, c.polish_after, int(tickets[0]), self.n_told, self.sampler):
             if self._polish is None:  # the final phase (lap3.optimizers.polish)
                 self._polish = polish_run(self.space, self.child_rng(_RNG_POLISH), self.best_x,
-                                          polish_step(self.space, self.sampler), c.boundary)
+                                          polish_step(self.space, self.sampler), c.boundary,
+                                          c.polish_covariance)
             X, toks = self._polish.ask(n)
             self._ticket_info.update((int(t), (-1, [], tok)) for t, tok in zip(tickets, toks, strict=True))
             return X

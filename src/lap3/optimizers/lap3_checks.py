@@ -9,7 +9,7 @@ import numpy as np
 
 from lap3._checks import check_config_fields
 from lap3.latents import available_latents, is_latent_name
-from lap3.optimizers.polish import POLISH_AFTER
+from lap3.optimizers.polish import POLISH_AFTER, POLISH_COVARIANCE
 from lap3.partition.tree import SPLIT_POLICIES
 from lap3.samplers.categorical import SCHEDULES
 from lap3.samplers.cma_stream import BOUNDARIES
@@ -49,6 +49,9 @@ def check_lap3_config(cfg: LaP3Config) -> None:
     if cfg.polish_after not in POLISH_AFTER:
         raise ValueError(f"polish_after: expected one of {', '.join(map(repr, POLISH_AFTER))}, "
                          f"got {cfg.polish_after!r}")
+    if cfg.polish_covariance not in POLISH_COVARIANCE:
+        raise ValueError("polish_covariance: expected one of "
+                         f"{', '.join(map(repr, POLISH_COVARIANCE))}, got {cfg.polish_covariance!r}")
     if cfg.budget_hint is not None:
         pos_int("budget_hint", 1)
     for name in ("crossover", "shift", "suffix"):

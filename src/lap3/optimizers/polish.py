@@ -10,7 +10,11 @@ CMA-ES run (pycma's plus-selection, ``CMA_elitist``) started at the best sample.
 and the polish run begins when it ends, or never. Its step size is
 the mean per-coordinate standard deviation of the best live persistent CMA-ES run (the scale the
 search had reached around its best point), or, when none is alive, 2 % of the box's mean width
-(10 % of sigma0 on an unbounded space). The tree is no longer rebuilt or walked.
+(10 % of sigma0 on an unbounded space). The tree is no longer rebuilt or walked. Since
+2026-12-25's evening its covariance is diagonal (``polish_covariance="diagonal"``, pycma's
+``CMA_diagonal``): a full matrix at D = 40 learns at a rate near 2 / D^2 a generation, so
+in the polish run's 170 or so generations (2600 evaluations) it moves about a fifth of the way;
+a diagonal one learns about D / 3 times faster (docs/algorithm.md §6).
 
 An elitist run keeps its best point in every selection, so on a rugged landscape its step size
 falls and it climbs the basin it starts in, where a non-elitist run keeps wandering. On BBOB
@@ -39,6 +43,10 @@ PRIOR_STEP = 0.1
 POLISH_AFTER = ("mark", "retired")
 """When the polish run starts (``polish_after``): at the share's mark, or there once a CMA-ES run
 has ended (retired or stopped)."""
+
+POLISH_COVARIANCE = ("diagonal", "full")
+"""The polish run's covariance (``polish_covariance``): pycma's ``CMA_diagonal`` for the whole
+run, or a full matrix."""
 
 DEFAULT_SHARE = 0.65
 """The share of ``polish=None`` with the CMA-ES sampler (chosen on BBOB, docs/algorithm.md §6)."""
@@ -83,14 +91,18 @@ def polish_step(space: Space, sampler: Any) -> float:
 
 
 def polish_run(space: Space, rng: np.random.Generator, x: FloatArray | None,
-               sigma: float, boundary: str = "transform") -> CMAStream:
+               sigma: float, boundary: str = "transform",
+               covariance: str = "diagonal") -> CMAStream:
     """The elitist CMA-ES run of the final phase, started at the best sample ``x`` with step
     ``sigma`` (:data:`BOX_STEP` if that is not a positive number), on its own random stream,
-    keeping to a box as ``boundary`` says (:class:`CMAStream`);
-    asked and told in any batch sizes."""
+    keeping to a box as ``boundary`` says (:class:`CMAStream`), with a diagonal or full
+    ``covariance``; asked and told in any batch sizes."""
     if x is None:
         raise ValueError("polish: no sample told yet to start from")
     if not (math.isfinite(sigma) and sigma > 0):
         sigma = BOX_STEP
-    return CMAStream(np.asarray(x, dtype=float), sigma, rng, space, options={"CMA_elitist": True},
+    if covariance not in POLISH_COVARIANCE:
+        raise ValueError(f"polish covariance: expected one of {POLISH_COVARIANCE}, got {covariance!r}")
+    options = {"CMA_elitist": True, "CMA_diagonal": covariance == "diagonal"}
+    return CMAStream(np.asarray(x, dtype=float), sigma, rng, space, options=options,
                      boundary=boundary)
