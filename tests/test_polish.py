@@ -10,7 +10,7 @@ import pytest
 
 import lap3
 from lap3.optimizers.lap3 import LaP3, LaP3Config
-from lap3.optimizers.polish import BOX_STEP, PRIOR_STEP, polish_share, polish_start, polish_step
+from lap3.optimizers.polish import BOX_STEP, PRIOR_STEP, polish_run, polish_share, polish_start, polish_step
 from lap3.space import Space
 
 from .conftest import assert_resumes_exactly
@@ -259,3 +259,5 @@ def test_polish_covariance_resumes_exactly_and_bad_values_are_named() -> None:
                                n_init=12, polish_after="mark", polish_covariance=covariance)
     with pytest.raises(ValueError, match="polish_covariance"):
         LaP3Config(polish_covariance="sep")
+    with pytest.raises(ValueError, match="polish covariance"):
+        polish_run(space, np.random.default_rng(0), np.zeros(3), 0.1, covariance="sep")
