@@ -99,3 +99,21 @@ def test_variant_runs_lap3_with_its_options_and_records_them() -> None:
     assert bench_bbob.variant_options({"popsize_mult": 2}, 10) == {"popsize": 20}
     assert bench_bbob.variant_options({"popsize_mult": 2, "elitist": True}, 40) == {
         "popsize": 30, "elitist": True}
+
+
+def test_ecdf_prints_the_fraction_of_targets_reached_at_the_full_budget(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Targets 10^2 .. 10^-8 in 51 steps of 0.2 decades: a final regret of 50 reaches 10^2 and
+    10^1.8 (2 of 51), one of 1e-9 all 51; the two runs of a method average to 53 / 102."""
+    at = [1, 10]
+    rows = [{"dim": 2, "method": "a", "at": at, "curve": [1e3, 50.0]},
+            {"dim": 2, "method": "a", "at": at, "curve": [1e3, 1e-9]},
+            # a rising curve (impossible for a best-so-far) tells the last checkpoint from the best
+            {"dim": 2, "method": "b", "at": at, "curve": [50.0, 1e3]}]
+    bench_bbob.ecdf(rows, ["a", "b"], [2], tmp_path / "e.png")
+    out = capsys.readouterr().out
+    line = next(x for x in out.splitlines() if x.split() and x.split()[0] == "2")
+    a, b = map(float, line.split()[1:])
+    assert a == pytest.approx(53 / 102, abs=1e-3)
+    assert b == pytest.approx(0.0)
+    assert (tmp_path / "e.png").stat().st_size > 0
