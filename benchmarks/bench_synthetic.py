@@ -18,7 +18,8 @@ without the restart designs), ``lap3-before`` (the black-box defaults until 2026
 (the default without its final polish run, ``polish=0``: the default until 2026-12-25),
 ``lap3-pol35`` (a shorter polish run, the last 35 % of the budget) and ``lap3-pol50`` (the
 default of 2026-12-25 until resampling at the box and the polish run after a retirement); these
-four keep pycma's box transform and start the polish run at its mark.
+four keep pycma's box transform and start the polish run at its mark. ``lap3-polfull`` is the
+default of that afternoon, whose polish run had a full covariance.
 """
 
 from __future__ import annotations
@@ -160,10 +161,10 @@ def report(rows: list[dict[str, Any]], cases: list[str], methods: list[str], see
 
     print(f"\nmachine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores; "
           f"seeds 0..{seeds - 1}; regret = best - optimum (lower is better)")
+    w = max(8, *map(len, methods))  # the method column
     for case in cases:
         paper = CASES[case][3]
         print(f"\n{case} (budget {CASES[case][2]}; paper LaP3 {paper})")
-        w = max(8, *map(len, methods))
         print(f"  {'method':{w}s} {'median regret':>14s} {'mean':>9s} {'median s/run':>13s} "
               f"{'overhead ms/eval':>17s}")
         stats: dict[str, tuple[float, float]] = {}

@@ -46,12 +46,6 @@ def check_lap3_config(cfg: LaP3Config) -> None:
             raise ValueError(f"{name}: expected a finite number >= 0, got {v!r}")
     if cfg.polish is not None and not (isinstance(cfg.polish, int | float) and 0 <= cfg.polish < 1):
         raise ValueError(f"polish: expected a budget share in [0, 1) or None, got {cfg.polish!r}")
-    if cfg.polish_after not in POLISH_AFTER:
-        raise ValueError(f"polish_after: expected one of {', '.join(map(repr, POLISH_AFTER))}, "
-                         f"got {cfg.polish_after!r}")
-    if cfg.polish_covariance not in POLISH_COVARIANCE:
-        raise ValueError("polish_covariance: expected one of "
-                         f"{', '.join(map(repr, POLISH_COVARIANCE))}, got {cfg.polish_covariance!r}")
     if cfg.budget_hint is not None:
         pos_int("budget_hint", 1)
     for name in ("crossover", "shift", "suffix"):
@@ -68,9 +62,12 @@ def check_lap3_config(cfg: LaP3Config) -> None:
         raise ValueError(f"node_value: expected 'max' or 'mean', got {cfg.node_value!r}")
     pos_int("turbo_restart_design", 0)
     for name, allowed in (("sampler", SAMPLERS), ("mutation_schedule", SCHEDULES),
-                          ("turbo_fit", FITS)):
+                          ("turbo_fit", FITS), ("warm_start", WARM_STARTS),
+                          ("restart", RESTARTS), ("boundary", BOUNDARIES),
+                          ("polish_after", POLISH_AFTER), ("polish_covariance", POLISH_COVARIANCE)):
         if getattr(cfg, name) not in allowed:
-            raise ValueError(f"{name}: expected one of {allowed}, got {getattr(cfg, name)!r}")
+            raise ValueError(f"{name}: expected one of {', '.join(map(repr, allowed))}, got "
+                             f"{getattr(cfg, name)!r}")
     if (cfg.sampler == "categorical") != (cfg.categories is not None):
         raise ValueError(f"categories: give it (choices per position) with sampler='categorical' "
                          f"only; got sampler={cfg.sampler!r}, categories={cfg.categories!r}")
@@ -85,15 +82,6 @@ def check_lap3_config(cfg: LaP3Config) -> None:
         pos_int("popsize", 2)
     if cfg.svm_max_samples is not None:
         pos_int("svm_max_samples", 8)
-    if cfg.warm_start not in WARM_STARTS:
-        raise ValueError(f"warm_start: expected one of {', '.join(map(repr, WARM_STARTS))}, got "
-                         f"{cfg.warm_start!r}")
-    if cfg.boundary not in BOUNDARIES:
-        raise ValueError(f"boundary: expected one of {', '.join(map(repr, BOUNDARIES))}, got "
-                         f"{cfg.boundary!r}")
-    if cfg.restart not in RESTARTS:
-        raise ValueError(f"restart: expected one of {', '.join(map(repr, RESTARTS))}, got "
-                         f"{cfg.restart!r}")
     if cfg.max_leaves is not None:
         pos_int("max_leaves", 1)
     if not (isinstance(cfg.noise_beta, int | float) and 0.0 <= cfg.noise_beta <= 4.0):

@@ -15,6 +15,7 @@ from typing import Any
 
 import cma
 import numpy as np
+from numpy.typing import NDArray
 
 from lap3.space import FloatArray, Space
 
@@ -160,8 +161,12 @@ class CMAStream:
         where one draw at a time would have left it, so the result is the one-at-a-time one."""
         assert self.space.lower is not None and self.space.upper is not None
         lo, hi = self.space.lower, self.space.upper
+
+        def inside_box(A: FloatArray) -> NDArray[np.bool_]:
+            return np.all((A >= lo) & (A <= hi), axis=1)
+
         X = np.asarray(sols, dtype=float)
-        bad = np.flatnonzero(~np.all((X >= lo) & (X <= hi), axis=1))
+        bad = np.flatnonzero(~inside_box(X))
         if not bad.size:
             return sols
         state = self._rng.bit_generator.state
@@ -176,7 +181,7 @@ class CMAStream:
                     break
                 more = np.asarray(self.es.ask(max(len(draws), 2 * bad.size)), dtype=float)
                 draws = np.concatenate([draws, more])
-                inside = np.concatenate([inside, np.all((more >= lo) & (more <= hi), axis=1)])
+                inside = np.concatenate([inside, inside_box(more)])
             k = k + int(hit[0]) + 1 if hit.size else stop
             X[j] = draws[k - 1]
         self._rng.bit_generator.state = state
