@@ -14,7 +14,8 @@ with a budget of ``--budget-factor`` x D evaluations in [-5, 5]^D. Regret is the
 minus the instance's optimum.
 
 The report gives, per dimension and function group, each method's median rank over the group's
-(function, instance) problems (rank 1 is best; ties share the mean rank), the geometric mean of
+(function, instance) problems (rank 1 is best; ties share the mean rank), its mean rank and the
+number of problems where it is first alone, the geometric mean of
 its regret over the best pycma variant's (regrets floored at 1e-8), and the median seconds
 per run; and it draws the aggregated ECDF picture (``--png``): the fraction of (problem,
 target) pairs reached against evaluations / D, for 51 targets 10^2 .. 10^-8 above the
@@ -227,7 +228,8 @@ def _width(methods: list[str]) -> int:
 
 
 def table(rows: list[dict[str, Any]], methods: list[str], dims: list[int]) -> None:
-    """Median rank, regret ratio to pycma and seconds per run, per dimension and group."""
+    """Median rank, mean rank and first places, regret ratio to pycma and seconds per run, per
+    dimension and group."""
     by = {(r["fid"], r["dim"], r["instance"], r["method"]): r for r in rows}
     W = _width(methods)
     cma_methods = [m for m in ("cma-ipop", "cma-bipop") if m in methods]
@@ -236,14 +238,22 @@ def table(rows: list[dict[str, Any]], methods: list[str], dims: list[int]) -> No
         head = f"{'group':40s}" + "".join(f"{m:>{W}s}" for m in methods)
         print("median rank over the group's problems (1 is best); problems")
         print(head + f"{'problems':>9s}")
+        group_ranks: dict[str, np.ndarray] = {}
         for name, fids in GROUPS.items():
             probs = sorted({(f, i) for (f, d, i, _) in by if d == dim and f in fids
                             and all((f, d, i, m) in by for m in methods)})
             if not probs:
                 continue
             R = np.array([[by[(f, dim, i, m)]["regret"] for m in methods] for f, i in probs])
-            med = np.median(_ranks(np.maximum(R, 1e-8)), axis=0)
+            group_ranks[name] = ranks = _ranks(np.maximum(R, 1e-8))
+            med = np.median(ranks, axis=0)
             print(f"{name:40s}" + "".join(f"{v:{W}.1f}" for v in med) + f"{len(probs):9d}")
+        print("mean rank / problems where the method is first alone")
+        print(head)
+        for name, ranks in group_ranks.items():
+            cells = [f"{mu:.2f} / {int(k)}" for mu, k in zip(ranks.mean(axis=0),
+                                                         (ranks == 1).sum(axis=0), strict=True)]
+            print(f"{name:40s}" + "".join(f"{c:>{W}s}" for c in cells))
         if cma_methods:
             print(f"geometric mean of regret / best of {' and '.join(cma_methods)} (floored at 1e-8)")
             print(head)

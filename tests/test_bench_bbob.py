@@ -68,10 +68,19 @@ def test_report_ranks_and_ratios(capsys: pytest.CaptureFixture[str]) -> None:
         for inst in (1, 2, 3):
             rows += [_row(fid, inst, "a", 1.0), _row(fid, inst, "cma-ipop", 4.0),
                      _row(fid, inst, "b", 16.0)]
+    for inst in (1, 2):  # f20: a and pycma tie for first, so neither is first alone there
+        rows += [_row(20, inst, "a", 1.0), _row(20, inst, "cma-ipop", 1.0),
+                 _row(20, inst, "b", 16.0)]
+    rows += [_row(20, 3, "a", 16.0), _row(20, 3, "cma-ipop", 1.0), _row(20, 3, "b", 4.0)]
     bench_bbob.table(rows, ["a", "cma-ipop", "b"], [10])
     text = capsys.readouterr().out
-    rank_line, ratio_line = [x for x in text.splitlines() if x.startswith("multimodal, adequate")]
+    rank_line, mean_line, ratio_line = [x for x in text.splitlines()
+                                        if x.startswith("multimodal, adequate")]
     assert [float(v) for v in rank_line.split()[-4:-1]] == [1.0, 2.0, 3.0]  # then 6 problems
+    assert mean_line.split()[-9:] == ["1.00", "/", "6", "2.00", "/", "0", "3.00", "/", "0"]
+    tie_line = [x for x in text.splitlines() if x.startswith("multimodal, weak")][1]
+    # ranks a 1.5, 1.5, 3; pycma 1.5, 1.5, 1; b 3, 3, 2: means, not medians (1.5, 1.5, 3)
+    assert tie_line.split()[-9:] == ["2.00", "/", "0", "1.33", "/", "1", "2.67", "/", "0"]
     assert rank_line.split()[-1] == "6"
     assert [float(v) for v in ratio_line.split()[-3:]] == pytest.approx([0.25, 1.0, 4.0])
 
