@@ -17,35 +17,34 @@ The report gives, per dimension and function group, each method's median rank ov
 (function, instance) problems (rank 1 is best; ties share the mean rank), its mean rank and the
 number of problems where it is first alone, the geometric mean of
 its regret over the best pycma variant's (regrets floored at 1e-8), and the median seconds
-per run; and it draws the aggregated ECDF picture (``--png``): the fraction of (problem,
+per run; and with ``--report`` or ``--png`` it draws the aggregated ECDF picture: the fraction of (problem,
 target) pairs reached against evaluations / D, for 51 targets 10^2 .. 10^-8 above the
 optimum, as COCO draws it. Records are appended to a JSON-lines file as runs finish, so an
 interrupted run resumes.
 
-Methods: ``lap3`` (``lap3.minimize``'s default method and options; since 2026-12-25 with the
-final polish run, from that day's afternoon with resampling at the box's faces and the polish
-run on the last 65 % once a CMA-ES run has retired, from that evening with a diagonal
-covariance in the polish run), ``lap3-before`` (its defaults until
-2026-12-24, written out: 50 initial samples, Cp 0.001, the first CMA-ES run warm-started in
-the best leaf with step multiplier 1, no retirement, no polish, pycma's box transform),
-``lap3-turbo`` (its TuRBO inner solver, no polish),
-``cma-ipop`` / ``cma-bipop`` (pycma's ``fmin2`` with 9 restarts, start uniform
-in [-4, 4]^D, sigma0 2, box-bounded), ``ngopt`` (nevergrad's NGOpt, one ask at a time),
-``optuna-cma`` (optuna's ``CmaEsSampler`` with IPOP restarts). ``--variant NAME=JSON`` adds a
-LaP3 label with its options, stored in each record, so a file's variants are reported and
-resumed by name. In ``bbob.jsonl``: ``lap3-polfull`` (the default of 2026-12-25's afternoon,
-whose polish run had a full covariance, ``{"polish_covariance": "full"}``; its records carried
-the label ``lap3`` until that evening), ``lap3-pol50`` (the default of 2026-12-25 until that
-afternoon: pycma's box transform, the polish run on the last half from its mark),
-``lap3-nopolish`` (``{"polish": 0}``: the default of
-2026-12-24, whose records carried the label ``lap3`` until 2026-12-25), ``lap3-pol35``
-(``{"polish": 0.35}``: a shorter polish run), ``lap3-elitist``
+Methods: ``lap3`` (``lap3.minimize``'s default method and options; since 2026-12-25 with the final
+polish run, from that day's afternoon with resampling at the box's faces and the polish run on the
+last 65 % once a CMA-ES run has retired, from that evening with a diagonal covariance in the polish
+run), ``lap3-before`` (its defaults until 2026-12-24, written out: 50 initial samples, Cp 0.001,
+the first CMA-ES run warm-started in the best leaf with step multiplier 1, no retirement, no
+polish, pycma's box transform), ``lap3-turbo`` (its TuRBO inner solver, no polish), ``cma-ipop`` /
+``cma-bipop`` (pycma's ``fmin2`` with 9 restarts, start uniform in [-4, 4]^D, sigma0 2,
+box-bounded), ``ngopt`` (nevergrad's NGOpt, one ask at a time), ``optuna-cma`` (optuna's
+``CmaEsSampler`` with IPOP restarts), ``cmaes-lra`` (LRA-CMA-ES, the ``cmaes`` package's
+learning-rate adaptation for multimodal problems, IPOP restarts). ``--variant NAME=JSON`` adds a
+LaP3 label with its options, stored in each record, so a file's variants are reported and resumed
+by name. In ``bbob.jsonl``: ``lap3-polfull`` (the default of 2026-12-25's afternoon, whose polish
+run had a full covariance, ``{"polish_covariance": "full"}``; its records carried the label
+``lap3`` until that evening), ``lap3-pol50`` (the default of 2026-12-25 until that afternoon:
+pycma's box transform, the polish run on the last half from its mark), ``lap3-nopolish``
+(``{"polish": 0}``: the default of 2026-12-24, whose records carried the label ``lap3`` until
+2026-12-25), ``lap3-pol35`` (``{"polish": 0.35}``: a shorter polish run), ``lap3-elitist``
 (``{"elitist": true}``), ``lap3-st5D`` (``{"stall_per_dim": 5}``), ``lap3-turbo-sk`` and
 ``lap3-turbo-warm-sk`` (TuRBO with scikit-learn's GP; ``-warm``: as it was until 2026-12-24). The
 variants measured before 2026-12-25 ran without the polish run, and their stored options say so
-(``"polish": 0.0``); those measured before resampling became the default say
-``"boundary": "transform"`` (and ``"polish_after": "mark"`` where they polish); every variant
-that polishes says ``"polish_covariance": "full"`` if it ran before the diagonal polish run.
+(``"polish": 0.0``); those measured before resampling became the default say ``"boundary":
+"transform"`` (and ``"polish_after": "mark"`` where they polish); every variant that polishes says
+``"polish_covariance": "full"`` if it ran before the diagonal polish run.
 """
 
 from __future__ import annotations
@@ -66,7 +65,8 @@ import numpy as np  # noqa: E402
 
 from _trials import LAP3_BEFORE, load_rows, run_missing  # noqa: E402
 
-METHODS = ("lap3", "cma-ipop", "cma-bipop", "ngopt", "optuna-cma", "lap3-turbo", "lap3-before")
+METHODS = ("lap3", "cma-ipop", "cma-bipop", "ngopt", "optuna-cma", "lap3-turbo", "lap3-before",
+           "cmaes-lra")
 GROUPS = {  # BBOB's five function groups
     "separable f1-5": range(1, 6),
     "low/moderate conditioning f6-9": range(6, 10),
@@ -162,6 +162,25 @@ def run_optuna(f: Counted, dim: int, seed: int) -> None:
             study.tell(trial, f.one([trial.params[f"x{i}"] for i in range(dim)]))
 
 
+def run_cmaes_lra(f: Counted, dim: int, seed: int) -> None:
+    """LRA-CMA-ES (Nomura et al., GECCO 2023: the learning rates adapted to keep a constant
+    signal-to-noise ratio of the updates, proposed for multimodal and noisy problems), the
+    ``cmaes`` package's ``lr_adapt=True``, from the box centre with a sixth of the box as its
+    step (as optuna's sampler starts) and IPOP restarts from a uniform point at twice the
+    population whenever the package's stopping tests fire."""
+    from cmaes import CMA
+
+    rng = np.random.default_rng(seed)
+    bounds = np.tile([LO, HI], (dim, 1))
+    mean, popsize = np.zeros(dim), None
+    while True:
+        es = CMA(mean=mean, sigma=(HI - LO) / 6, bounds=bounds, seed=int(rng.integers(2**31)),
+                 population_size=popsize, lr_adapt=True)
+        while not es.should_stop():
+            es.tell([(x, f.one(x)) for x in (es.ask() for _ in range(es.population_size))])
+        mean, popsize = rng.uniform(LO, HI, dim), 2 * es.population_size
+
+
 def variant_options(options: dict[str, Any], dim: int) -> dict[str, Any]:
     """A ``--variant``'s LaP3 options at dimension ``dim`` (``stall_per_dim``: stall = k D;
     ``popsize_mult``: CMA-ES population k (4 + floor(3 ln D)), pycma's default times k)."""
@@ -201,6 +220,8 @@ def one(fid: int, dim: int, instance: int, method: str, budget_factor: int,
             run_ngopt(f, dim, seed)
         elif method == "optuna-cma":
             run_optuna(f, dim, seed)
+        elif method == "cmaes-lra":
+            run_cmaes_lra(f, dim, seed)
         else:
             raise ValueError(f"unknown method {method!r}")
     except BudgetReached:
@@ -333,8 +354,9 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", default="benchmarks/results/bbob.jsonl")
     ap.add_argument("--png", default=None,
-                    help="the ECDF picture (default: --out's name with _ecdf.png, so a tuning "
-                         "file's runs do not overwrite benchmarks/results/bbob_ecdf.png)")
+                    help="the ECDF picture (drawn with --report or --png; default: --out's "
+                         "name with _ecdf.png, so a tuning file's report does not overwrite "
+                         "benchmarks/results/bbob_ecdf.png)")
     ap.add_argument("--report", action="store_true", help="report the stored runs only")
     ap.add_argument("--variant", action="append", default=[], metavar="NAME=JSON",
                     help="an extra LaP3 label and its options, e.g. 'lap3-cp0={\"cp\": 0}' "
@@ -386,8 +408,11 @@ def main() -> None:
           f"{args.budget_factor} x D; regret = best - optimum")
     table(rows, methods, dims)
     if any("curve" in r for r in rows):
-        png = Path(args.png) if args.png else out.with_name(f"{out.stem}_ecdf.png")
-        ecdf(rows, methods, dims, png)
+        if args.png or args.report:
+            png = Path(args.png) if args.png else out.with_name(f"{out.stem}_ecdf.png")
+            ecdf(rows, methods, dims, png)
+        else:  # a run of some methods must not redraw the stored picture without them
+            print("ECDF picture: not drawn (--report or --png FILE draws it)")
 
 
 if __name__ == "__main__":

@@ -47,7 +47,8 @@ def test_counted_caps_the_budget_and_keeps_the_best_so_far() -> None:
     np.testing.assert_allclose(f.curve, regrets[f.at - 1])
 
 
-@pytest.mark.parametrize("method", ["lap3", "cma-ipop", "cma-bipop", "ngopt", "optuna-cma"])
+@pytest.mark.parametrize("method", ["lap3", "cma-ipop", "cma-bipop", "ngopt", "optuna-cma",
+                                    "cmaes-lra"])
 def test_every_method_spends_exactly_the_budget(method: str) -> None:
     pytest.importorskip("ioh")
     pytest.importorskip("optuna")
@@ -126,3 +127,22 @@ def test_ecdf_prints_the_fraction_of_targets_reached_at_the_full_budget(
     assert a == pytest.approx(53 / 102, abs=1e-3)
     assert b == pytest.approx(0.0)
     assert (tmp_path / "e.png").stat().st_size > 0
+
+
+def test_a_run_leaves_the_stored_picture_alone_and_a_report_draws_it(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """Running one method (here pycma on f1 at D = 2) stores its record but must not redraw the
+    ECDF picture with that method alone; ``--report`` draws it under --out's name."""
+    pytest.importorskip("ioh")
+    out = tmp_path / "b.jsonl"
+    png = tmp_path / "b_ecdf.png"
+    args = ["bench_bbob.py", "--functions", "1", "--dims", "2", "--instances", "1",
+            "--methods", "cma-ipop", "--budget-factor", "5", "--workers", "1", "--out", str(out)]
+    monkeypatch.setattr(sys, "argv", args)
+    bench_bbob.main()
+    assert len(out.read_text().splitlines()) == 1 and not png.exists()
+    assert "not drawn" in capsys.readouterr().out
+    monkeypatch.setattr(sys, "argv", args + ["--report"])
+    bench_bbob.main()
+    assert png.stat().st_size > 0
