@@ -27,7 +27,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.signal import lfilter
 
 from lap3.space import FloatArray, as_sequences
 
@@ -66,6 +65,8 @@ class AR1Actions:
             return u.copy()
         rho = float(self.rho)
         c = float(np.sqrt(1.0 - rho * rho))
+        from scipy.signal import lfilter  # here: scipy.signal takes 0.35 s to import
+
         zi = (1.0 - c) * u[:, :1, :]  # makes a_0 = u_0 exactly
         out, _ = lfilter([c], [1.0, -rho], u, axis=1, zi=zi)
         return np.asarray(out, dtype=float)
