@@ -146,3 +146,36 @@ def test_a_run_leaves_the_stored_picture_alone_and_a_report_draws_it(
     monkeypatch.setattr(sys, "argv", args + ["--report"])
     bench_bbob.main()
     assert png.stat().st_size > 0
+
+
+def test_lra_peer_adapts_its_learning_rates_and_restarts_with_twice_the_population(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """``cmaes-lra`` is the ``cmaes`` package's CMA with ``lr_adapt=True`` from the centre with a
+    sixth of the box as its step; when the package's stopping tests fire (forced here after two
+    generations) it restarts at a uniform point of the box with twice the population."""
+    pytest.importorskip("ioh")
+    cmaes = pytest.importorskip("cmaes")
+    made: list[dict[str, Any]] = []
+
+    class Recorded(cmaes.CMA):  # type: ignore[misc]
+        def __init__(self, **kw: Any) -> None:
+            made.append(kw)
+            super().__init__(**kw)
+            self.gens = 0
+
+        def tell(self, solutions: Any) -> None:
+            super().tell(solutions)
+            self.gens += 1
+
+        def should_stop(self) -> bool:
+            return self.gens >= 2
+
+    monkeypatch.setattr(cmaes, "CMA", Recorded)
+    r = bench_bbob.one(15, 3, 1, "cmaes-lra", 40)  # 120 evaluations; pycma's default population 7
+    assert r["evals"] == 120
+    assert len(made) >= 3 and all(kw["lr_adapt"] is True for kw in made)
+    assert all(kw["sigma"] == pytest.approx(10 / 6) for kw in made)
+    np.testing.assert_array_equal(made[0]["mean"], np.zeros(3))
+    assert made[0]["population_size"] is None
+    assert [kw["population_size"] for kw in made[1:3]] == [14, 28]
+    assert all(np.all(np.abs(kw["mean"]) <= 5) and np.any(kw["mean"] != 0) for kw in made[1:])
