@@ -15,12 +15,11 @@ minus the instance's optimum.
 
 The report gives, per dimension and function group, each method's median rank over the group's
 (function, instance) problems (rank 1 is best; ties share the mean rank), its mean rank and the
-number of problems where it is first alone, the geometric mean of
-its regret over the best pycma variant's (regrets floored at 1e-8), and the median seconds
-per run; and with ``--report`` or ``--png`` it draws the aggregated ECDF picture: the fraction of (problem,
-target) pairs reached against evaluations / D, for 51 targets 10^2 .. 10^-8 above the
-optimum, as COCO draws it. Records are appended to a JSON-lines file as runs finish, so an
-interrupted run resumes.
+number of problems where it is first alone, the geometric mean of its regret over the best pycma
+variant's (regrets floored at 1e-8), and the median seconds per run; and with ``--report`` or
+``--png`` it draws the aggregated ECDF picture: the fraction of (problem, target) pairs reached
+against evaluations / D, for 51 targets 10^2 .. 10^-8 above the optimum, as COCO draws it. Records
+are appended to a JSON-lines file as runs finish, so an interrupted run resumes.
 
 Methods: ``lap3`` (``lap3.minimize``'s default method and options; since 2026-12-25 with the final
 polish run, from that day's afternoon with resampling at the box's faces and the polish run on the
