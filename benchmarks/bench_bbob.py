@@ -294,6 +294,16 @@ def table(rows: list[dict[str, Any]], methods: list[str], dims: list[int]) -> No
         print(f"{'median seconds per run':40s}" + "".join(f"{w:{W}.2f}" for w in walls))
 
 
+def _span(ids: list[int]) -> str:
+    """Sorted distinct ids as a range ("15-24") when they are consecutive, else a list."""
+    u = sorted({int(i) for i in ids})
+    if not u:
+        return "?"
+    if len(u) > 2 and u[-1] - u[0] + 1 == len(u):
+        return f"{u[0]}-{u[-1]}"
+    return ",".join(map(str, u))
+
+
 def ecdf(rows: list[dict[str, Any]], methods: list[str], dims: list[int], png: Path) -> None:
     """The aggregated ECDF picture: per dimension, the fraction of (problem, target) pairs
     reached by each method against evaluations / D."""
@@ -303,6 +313,8 @@ def ecdf(rows: list[dict[str, Any]], methods: list[str], dims: list[int], png: P
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, len(dims), figsize=(5 * len(dims), 4), squeeze=False)
+    title = (f"f{_span([r['fid'] for r in rows if 'fid' in r])}, instances "
+             f"{_span([r['instance'] for r in rows if 'instance' in r])}")
     final: dict[int, dict[str, float]] = {}
     W = _width(methods)
     for ax, dim in zip(axes[0], dims, strict=True):
@@ -322,7 +334,7 @@ def ecdf(rows: list[dict[str, Any]], methods: list[str], dims: list[int], png: P
         ax.set_ylim(0, min(1.0, 1.15 * top + 0.02))  # the curves end far below 1 at 100 D
         ax.set_xlabel("evaluations / D")
         ax.set_ylabel("fraction of (problem, target) pairs")
-        ax.set_title(f"BBOB f1-f24, D = {dim}")
+        ax.set_title(f"BBOB {title}, D = {dim}")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, loc="upper left")
     fig.tight_layout()
