@@ -113,6 +113,20 @@ def test_nan_and_inf_values_rank_worst(method):
         assert np.isfinite(opt.best_value)
 
 
+def test_minimize_reports_a_search_that_never_saw_a_finite_value():
+    """An objective that only returns NaN (or only -inf) leaves nothing to rank: the result
+    says so with success False, where one finite value among NaNs is a normal run."""
+    for f, maximize in ((lambda x: float("nan"), False), (lambda x: -np.inf, False),
+                        (lambda x: float("nan"), True)):
+        run = lap3.maximize if maximize else lap3.minimize
+        res = run(f, (-1, 1), dim=2, budget=30, method="random", seed=0)
+        assert res.nfev == 30 and not res.success
+        assert "no evaluation returned a finite value" in res.message
+    res = lap3.minimize(lambda x: 1.0 if x[0] > 0.9 else float("nan"), (-1, 1), dim=2,
+                        budget=60, method="random", seed=0)
+    assert res.success and res.fun == 1.0 and res.message == "budget exhausted"
+
+
 @pytest.mark.parametrize("method", METHODS)
 def test_wrong_shapes_give_clear_errors(method):
     opt = opt_for(method, Space.box(-1, 1, dim=3))

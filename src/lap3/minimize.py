@@ -209,6 +209,8 @@ def minimize(
     Returns:
         A ``scipy.optimize.OptimizeResult`` with ``x``, ``fun``, ``nfev``, ``nit``, ``success``,
         ``message``, ``history`` (:class:`History`), ``optimizer`` and ``wall_time``.
+        ``success`` is False when no evaluation returned a finite value (NaN and +inf rank
+        worst, so such a search ran blind); ``message`` says so.
 
     Raises:
         ValueError: on bad bounds, budget, method or options.
@@ -303,6 +305,10 @@ def _minimize(
     finally:
         if bar is not None:
             bar.close()
+    if opt.n_told and not np.isfinite(opt.store.values).any():
+        # NaN and inf rank worst (or -inf best), so the search ran blind: say so
+        return _result(opt, nit, t0, f"{message}, but no evaluation returned a finite value",
+                       False, _sign, maximize)
     return _result(opt, nit, t0, message, True, _sign, maximize)
 
 
