@@ -112,6 +112,15 @@ def test_unknown_names_raise_with_choices() -> None:
         get_experiment("nope")
     with pytest.raises(ValueError, match="unknown task 'nope'.*ackley"):
         make_task("nope", dim=2)
+    with pytest.raises(ValueError, match="unknown task 'zzz'; choose from"):
+        make_task("zzz", dim=2)
+    # a near miss, or the right name in the wrong case, is named first
+    with pytest.raises(ValueError, match=r"unknown task 'mazes3' \(did you mean 'MazeS3'\?\)"):
+        make_task("mazes3")
+    with pytest.raises(ValueError, match=r"'HALFCHEETAH' \(did you mean 'halfcheetah'\?\)"):
+        make_task("HALFCHEETAH")
+    with pytest.raises(ValueError, match=r"'levi' \(did you mean 'levy'\?\); choose from"):
+        make_task("levi", dim=2)
     with pytest.raises(ValueError, match="methods: 'nope' not in experiment"):
         TOY.select(methods=["nope"])
 
