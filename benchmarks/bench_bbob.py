@@ -294,14 +294,15 @@ def table(rows: list[dict[str, Any]], methods: list[str], dims: list[int]) -> No
         print(f"{'median seconds per run':40s}" + "".join(f"{w:{W}.2f}" for w in walls))
 
 
-def _span(ids: list[int]) -> str:
-    """Sorted distinct ids as a range ("15-24") when they are consecutive, else a list."""
+def _span(ids: list[int], prefix: str = "") -> str:
+    """Sorted distinct ids as a range ("f15-f24" with prefix "f") when they are consecutive,
+    else a list ("f15,f20")."""
     u = sorted({int(i) for i in ids})
     if not u:
         return "?"
     if len(u) > 2 and u[-1] - u[0] + 1 == len(u):
-        return f"{u[0]}-{u[-1]}"
-    return ",".join(map(str, u))
+        return f"{prefix}{u[0]}-{prefix}{u[-1]}"
+    return ",".join(f"{prefix}{i}" for i in u)
 
 
 def ecdf(rows: list[dict[str, Any]], methods: list[str], dims: list[int], png: Path) -> None:
@@ -313,7 +314,7 @@ def ecdf(rows: list[dict[str, Any]], methods: list[str], dims: list[int], png: P
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, len(dims), figsize=(5 * len(dims), 4), squeeze=False)
-    title = (f"f{_span([r['fid'] for r in rows if 'fid' in r])}, instances "
+    title = (f"{_span([r['fid'] for r in rows if 'fid' in r], 'f')}, instances "
              f"{_span([r['instance'] for r in rows if 'instance' in r])}")
     final: dict[int, dict[str, float]] = {}
     W = _width(methods)

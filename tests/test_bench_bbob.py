@@ -184,7 +184,8 @@ def test_lra_peer_adapts_its_learning_rates_and_restarts_with_twice_the_populati
 def test_picture_titles_name_the_functions_and_instances_run() -> None:
     """The ECDF panels say which functions and instances they aggregate (a check on f15-f24 of
     instances 16-20 was titled f1-f24): a range when consecutive, else a list."""
-    assert bench_bbob._span([20, 15, 16, 17, 18, 19, 21, 22, 23, 24, 15]) == "15-24"
+    assert bench_bbob._span([20, 15, 16, 17, 18, 19, 21, 22, 23, 24, 15], "f") == "f15-f24"
+    assert bench_bbob._span([20, 15], "f") == "f15,f20"
     assert bench_bbob._span([15, 20]) == "15,20"
     assert bench_bbob._span([16, 18, 17]) == "16-18"
     assert bench_bbob._span([1, 3, 4]) == "1,3,4"
