@@ -85,8 +85,13 @@ def test_restrict_to_region_with_feature_latent_is_a_clear_error():
 
 def test_unknown_and_bad_options_name_the_problem():
     sp = Space.box(-1, 1, dim=2)
-    with pytest.raises(ValueError, match="unknown option"):
+    with pytest.raises(ValueError, match=r"unknown option\(s\) bogus; valid: "):
         make_optimizer("lap3", sp, bogus=1)
+    # a near miss is named (one unknown option); two unknown options get the list alone
+    with pytest.raises(ValueError, match=r"leafsize \(did you mean 'leaf_size'\?\); valid"):
+        make_optimizer("lap3", sp, leafsize=3)
+    with pytest.raises(ValueError, match=r"unknown option\(s\) CP, leafsize; valid"):
+        make_optimizer("lap3", sp, leafsize=3, CP=1)
     with pytest.raises(ValueError, match="leaf_size"):
         make_optimizer("lap3", sp, leaf_size=0)
     with pytest.raises(ValueError, match="node_value"):

@@ -9,6 +9,7 @@ what was expected.
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import functools
 import numbers
 import types
@@ -29,6 +30,15 @@ def is_int(v: Any) -> bool:
 def is_real(v: Any) -> bool:
     """Whether ``v`` is a real scalar (Python or NumPy), not a bool."""
     return isinstance(v, numbers.Real) and not isinstance(v, bool | np.bool_)
+
+
+def did_you_mean(name: str, choices: typing.Iterable[str]) -> str:
+    """The hint ``" (did you mean 'a' or 'b'?)"`` naming the choices close to ``name``
+    (difflib's ratio at least 0.6, and any that differs only in case), or "" when none is."""
+    choices = list(choices)
+    close = difflib.get_close_matches(name, choices, n=3, cutoff=0.6)
+    close += [c for c in choices if c.lower() == name.lower() and c not in close]
+    return f" (did you mean {' or '.join(map(repr, close))}?)" if close else ""
 
 
 def check_int(name: str, v: Any, low: int | None = None) -> int:

@@ -22,7 +22,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from lap3._checks import as_numbers, is_int
+from lap3._checks import as_numbers, did_you_mean, is_int
 from lap3.registry import get_optimizer_class
 from lap3.space import FloatArray, Space, check_points
 from lap3.store import SampleStore
@@ -427,7 +427,9 @@ def make_config(klass: type[Optimizer], options: dict[str, Any]) -> Any:
     unknown = sorted(set(options) - fields)
     if unknown:
         valid = ", ".join(sorted(fields)) or "(none)"
-        raise ValueError(f"method {klass.name}: unknown option(s) {', '.join(unknown)}; valid: {valid}")
+        hints = "".join(did_you_mean(u, fields) for u in unknown) if len(unknown) == 1 else ""
+        raise ValueError(f"method {klass.name}: unknown option(s) {', '.join(unknown)}{hints}; "
+                         f"valid: {valid}")
     try:
         return klass.Config(**options)
     except (TypeError, ValueError) as exc:

@@ -10,11 +10,11 @@ own family. A family is ``names()`` (may raise ImportError naming the missing ex
 
 from __future__ import annotations
 
-import difflib
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from lap3._checks import did_you_mean
 from lap3._lazy import resolve
 from lap3.tasks.base import PlanningTask, Task
 
@@ -147,9 +147,7 @@ def task_family_name(task_name: str) -> str:
             missing.append(f"{fname} (pip install lap3[{extra}])")
     known = sorted(n for names in available_tasks().values() for n in names)
     note = f"; unavailable task families: {', '.join(missing)}" if missing else ""
-    close = difflib.get_close_matches(task_name, known, n=3, cutoff=0.6)
-    close += [n for n in known if n.lower() == task_name.lower() and n not in close]
-    hint = f" (did you mean {' or '.join(map(repr, close))}?)" if close else ""
+    hint = did_you_mean(task_name, known)
     raise ValueError(f"task: unknown task {task_name!r}{hint}; choose from "
                      f"{', '.join(known) or '(none)'}{note}")
 
