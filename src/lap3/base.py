@@ -427,7 +427,7 @@ def make_config(klass: type[Optimizer], options: dict[str, Any]) -> Any:
     unknown = sorted(set(options) - fields)
     if unknown:
         valid = ", ".join(sorted(fields)) or "(none)"
-        hints = "".join(did_you_mean(u, fields) for u in unknown) if len(unknown) == 1 else ""
+        hints = did_you_mean(unknown[0], fields) if len(unknown) == 1 else ""
         raise ValueError(f"method {klass.name}: unknown option(s) {', '.join(unknown)}{hints}; "
                          f"valid: {valid}")
     try:
