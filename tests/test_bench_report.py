@@ -165,3 +165,20 @@ def test_the_minigrid_table_label_is_the_recommended_preset() -> None:
     rec = preset("recommended", "lap3", "minigrid", "KeyCorridorS3R4")
     assert (method, opts, rho) == ("lap3", rec.method, 0.0)
     assert {"latent": latent} == rec.task and batch == PLAN_BATCH and "batch_size" not in rec.planner
+
+
+def test_synthetic_labels_are_valid_and_differ_from_the_default_as_documented() -> None:
+    """Each extra LaP3 label of bench_synthetic is a valid configuration other than the default
+    (a label that lost its options would measure the default under another name), and the
+    labels of earlier defaults keep how those ran: pycma's box transform, the polish run at its
+    mark, a full covariance (the docstring)."""
+    import bench_synthetic
+    from lap3.optimizers.lap3 import LaP3Config
+
+    configs = {label: LaP3Config(**opts) for label, (method, opts) in bench_synthetic.LABELS.items()
+               if method == "lap3"}
+    assert all(c != LaP3Config() for c in configs.values())
+    assert configs["lap3-polfull"] == LaP3Config(polish_covariance="full")
+    for label in ("lap3-nopolish", "lap3-pol35", "lap3-pol50", "lap3-elitist"):
+        c = configs[label]
+        assert (c.boundary, c.polish_after, c.polish_covariance) == ("transform", "mark", "full")
