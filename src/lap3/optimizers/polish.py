@@ -102,7 +102,8 @@ def polish_run(space: Space, rng: np.random.Generator, x: FloatArray | None,
     if not (math.isfinite(sigma) and sigma > 0):
         sigma = BOX_STEP
     if covariance not in POLISH_COVARIANCE:
-        raise ValueError(f"polish covariance: expected one of {POLISH_COVARIANCE}, got {covariance!r}")
+        raise ValueError(f"polish covariance: expected one of "
+                         f"{', '.join(map(repr, POLISH_COVARIANCE))}, got {covariance!r}")
     options = {"CMA_elitist": True, "CMA_diagonal": covariance == "diagonal"}
     return CMAStream(np.asarray(x, dtype=float), sigma, rng, space, options=options,
                      boundary=boundary)
